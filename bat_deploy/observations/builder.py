@@ -1,0 +1,191 @@
+"""Builds a policy's observation vector from its spec, in place, every tick.
+
+Layout: groups are concatenated in spec order. Inside a group with ``history == 1`` each term occupies
+``dim * term.history`` contiguous values (its frames oldest first). A group with ``history == H > 1``
+stacks its whole per-step vector H times, ``oldest_first`` ([h_{t-H+1} ... h_t]) or ``newest_first``.
+On :meth:`ObservationBuilder.reset` every history is filled with the current frame.
+
+All buffers are allocated in ``__init__``; :meth:`build` allocates nothing (histories are doubled rings so
+the window is a contiguous view).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bat_deploy.errors import ConfigError
+from bat_deploy.observations.context import ControllerState, ObsContext
+from bat_deploy.observations.terms import Compute, get_term
+from bat_deploy.spec import ControllerSpec, GroupSpec
+from robot_configs.g1_29dof import JointTable
+
+
+class HistoryRing:
+    """Fixed-length history of ``dim``-vectors with a zero-copy oldest-first window.
+
+    Frames are written twice (at ``i`` and ``i + length``) so ``buf[i+1 : i+1+length]`` is always the
+    window, oldest first, without copying.
+    """
+
+    def __init__(self, length: int, dim: int) -> None:
+        self.length = length
+        self.buf = np.zeros((2 * length, dim))
+        self.i = length - 1
+
+    def push(self, frame: np.ndarray) -> None:
+        """Append the newest frame (dim,)."""
+        self.i = (self.i + 1) % self.length
+        self.buf[self.i] = frame
+        self.buf[self.i + self.length] = frame
+
+    def fill(self, frame: np.ndarray) -> None:
+        """Set every slot to ``frame``."""
+        self.buf[:] = frame
+
+    def window(self) -> np.ndarray:
+        """(length, dim) view, oldest first."""
+        s = self.i + 1
+        return self.buf[s : s + self.length]
+
+
+@dataclass
+class _Term:
+    name: str
+    compute: Compute
+    dim: int
+    scale: float
+    clip: float | None
+    frame: np.ndarray  # view into the group's current-step frame
+    ring: HistoryRing | None
+    out: np.ndarray  # view into the output vector
+
+
+class _Group:
+    def __init__(self, g: GroupSpec, terms: list[_Term], frame: np.ndarray, out: np.ndarray) -> None:
+        self.spec = g
+        self.terms = terms
+        self.frame = frame
+        self.out = out
+        self.ring = HistoryRing(g.history, frame.size) if g.history > 1 else None
+        self.out_rows = out.reshape(g.history, frame.size) if g.history > 1 else None
+
+
+class ObservationBuilder:
+    """Observation vector of one controller, built in place.
+
+    Args:
+        spec: The controller spec (term order, scales, clips, histories).
+        joints: Robot joint table (for joint subsets and default pose).
+        ctx: Shared per-tick context.
+        ctl: This controller's state.
+        out: Destination vector (float32, shape (obs_dim,)) — typically the graph input buffer.
+    """
+
+    def __init__(self, spec: ControllerSpec, joints: JointTable, ctx: ObsContext, ctl: ControllerState,
+                 out: np.ndarray | None = None) -> None:
+        self.spec = spec
+        self.ctx = ctx
+        self.ctl = ctl
+        layout: list[tuple[GroupSpec, list[tuple[str, Compute, int, float, float | None, int]]]] = []
+        total = 0
+        self.sim_only_terms: list[str] = []
+        for gi, g in enumerate(spec.groups):
+            entries = []
+            step = 0
+            for ti, t in enumerate(g.terms):
+                where = f"observation.groups[{gi}].terms[{ti}]"
+                tdef = get_term(t.fn, spec.source, f"{where}.fn")
+                try:
+                    dim = int(tdef.dim(t.params, joints, spec))
+                    compute = tdef.make(t.params, joints, spec)
+                except KeyError as exc:
+                    raise ConfigError(spec.source, f"{where}.params", str(exc.args[0])) from None
+                if tdef.sim_only:
+                    self.sim_only_terms.append(f"{g.name}.{t.name}")
+                entries.append((t.name, compute, dim, t.scale, t.clip, t.history))
+                step += dim * t.history
+            total += step * g.history
+            layout.append((g, entries))
+        self.dim = total
+        self.out = np.zeros(total, dtype=np.float32) if out is None else out.reshape(-1)
+        if self.out.size != total:
+            raise ConfigError(spec.source, "inputs", f"observation has {total} values but the obs input holds "
+                                                     f"{self.out.size}")
+        self.groups: list[_Group] = []
+        pos = 0
+        for g, entries in layout:
+            step = sum(d * h for _, _, d, _, _, h in entries)
+            frame = np.zeros(sum(d for _, _, d, _, _, _ in entries))
+            gout = self.out[pos : pos + step * g.history]
+            terms: list[_Term] = []
+            fpos = opos = 0
+            for name, compute, dim, scale, clip, hist in entries:
+                tf = frame[fpos : fpos + dim]
+                tout = gout[opos : opos + dim * hist]
+                terms.append(_Term(name, compute, dim, scale, clip, tf, HistoryRing(hist, dim) if hist > 1 else None,
+                                   tout))
+                fpos += dim
+                opos += dim * hist
+            self.groups.append(_Group(g, terms, frame, gout))
+            pos += step * g.history
+
+    def layout(self) -> list[tuple[str, int, int]]:
+        """(group.term, start, stop) of every term's CURRENT-step slice in a history-1 group, for tests
+        and ``bat-deploy check``; stacked groups report the whole group block."""
+        rows = []
+        for g in self.groups:
+            base = int(g.out.__array_interface__["data"][0] - self.out.__array_interface__["data"][0]) // 4
+            if g.ring is not None:
+                rows.append((g.spec.name, base, base + g.out.size))
+                continue
+            for t in g.terms:
+                s = int(t.out.__array_interface__["data"][0] - self.out.__array_interface__["data"][0]) // 4
+                rows.append((f"{g.spec.name}.{t.name}", s, s + t.out.size))
+        return rows
+
+    def _compute_frames(self) -> None:
+        ctx, ctl = self.ctx, self.ctl
+        for g in self.groups:
+            for t in g.terms:
+                t.compute(ctx, ctl, t.frame)
+                if t.scale != 1.0:
+                    t.frame *= t.scale
+                if t.clip is not None:
+                    np.clip(t.frame, -t.clip, t.clip, out=t.frame)
+
+    def _emit(self, fill: bool) -> None:
+        for g in self.groups:
+            if g.ring is not None:
+                if fill:
+                    g.ring.fill(g.frame)
+                else:
+                    g.ring.push(g.frame)
+                win = g.ring.window()
+                if g.spec.order == "oldest_first":
+                    g.out_rows[:] = win
+                else:
+                    g.out_rows[:] = win[::-1]
+                continue
+            for t in g.terms:
+                if t.ring is None:
+                    t.out[:] = t.frame
+                else:
+                    if fill:
+                        t.ring.fill(t.frame)
+                    else:
+                        t.ring.push(t.frame)
+                    t.out.reshape(t.ring.length, t.dim)[:] = t.ring.window()
+
+    def reset(self) -> np.ndarray:
+        """Build the current observation and fill every history with it; returns the vector."""
+        self._compute_frames()
+        self._emit(fill=True)
+        return self.out
+
+    def build(self) -> np.ndarray:
+        """Build the current observation (pushing one frame into each history); returns the vector."""
+        self._compute_frames()
+        self._emit(fill=False)
+        return self.out

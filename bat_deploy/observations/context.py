@@ -1,0 +1,158 @@
+"""What observation terms read: the shared per-tick context and each controller's own state.
+
+:class:`ObsContext` is filled once per tick (derived quantities such as projected gravity and the torso
+orientation are computed here, once, for every controller). :class:`ControllerState` holds what belongs
+to one policy (its previous action, previous graph outputs, gait phase, heading offsets). Both are
+allocated at start-up; ``update`` writes in place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bat_deploy.observations import rotations as rot
+from bat_deploy.state import RobotState
+from robot_configs.g1_29dof import JointTable
+
+GRAVITY_W = np.array([0.0, 0.0, -1.0])
+"""Unit gravity direction in the world frame."""
+
+
+@dataclass
+class VelocityCommand:
+    """What a velocity (loco) controller is asked to do.
+
+    Attributes:
+        vel: (vx m/s, vy m/s, yaw rate rad/s), pelvis heading frame, shape (3,).
+        stand: 1.0 when asked to stand still, 0.0 when walking.
+        base_height_m: Reference pelvis height (m).
+        waist_ref: Waist reference joints (yaw, roll, pitch) (rad), shape (3,).
+        upper_ref: Arm reference joints, motor order of joints 15-28 (rad), shape (14,).
+    """
+
+    vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    stand: float = 1.0
+    base_height_m: float = 0.75
+    waist_ref: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    upper_ref: np.ndarray = field(default_factory=lambda: np.zeros(14))
+
+
+@dataclass
+class MotionFrame:
+    """The current frame of the whole-body reference motion (world frame = motion's frame).
+
+    Attributes:
+        joint_pos: Reference joint positions (rad), motor order, shape (n,).
+        joint_vel: Reference joint velocities (rad/s), shape (n,).
+        root_pos_w: Reference pelvis/root position (m), shape (3,).
+        root_quat_wxyz: Reference root orientation, shape (4,).
+        root_lin_vel_b: Reference root linear velocity in the root's heading frame (m/s), shape (3,).
+        yaw_rate: Reference yaw rate (rad/s).
+        valid: False until a motion source filled it.
+    """
+
+    num_joints: int
+    joint_pos: np.ndarray = field(init=False)
+    joint_vel: np.ndarray = field(init=False)
+    root_pos_w: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    root_quat_wxyz: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+    root_lin_vel_b: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw_rate: float = 0.0
+    valid: bool = False
+
+    def __post_init__(self) -> None:
+        self.joint_pos = np.zeros(self.num_joints)
+        self.joint_vel = np.zeros(self.num_joints)
+
+
+class ObsContext:
+    """Shared inputs of every observation term for the current tick.
+
+    Attributes:
+        state: The newest robot state (owned by the loop).
+        joints: Robot joint table.
+        projected_gravity: Gravity direction in the pelvis frame, shape (3,).
+        roll_pitch: Pelvis roll and pitch (rad), shape (2,).
+        torso_quat_wxyz: ``torso_link`` orientation from the pelvis IMU and the waist joints (forward
+            kinematics of yaw-z, roll-x, pitch-y), shape (4,).
+        command: Velocity command of the task.
+        motion: Current reference motion frame of the task.
+        selection: One-hot of the controller selected at the previous tick (pi_d, pi_c), shape (2,).
+        executed_action: The executed (active) controller's previous raw action in 29-DoF space, shape (n,).
+        policy_state: Switcher's view of the switching state (dwell fraction, gate open, motion
+            progress), shape (3,).
+    """
+
+    def __init__(self, state: RobotState, joints: JointTable) -> None:
+        self.state = state
+        self.joints = joints
+        n = joints.num_joints
+        self.projected_gravity = np.array([0.0, 0.0, -1.0])
+        self.roll_pitch = np.zeros(2)
+        self.torso_quat_wxyz = np.array([1.0, 0.0, 0.0, 0.0])
+        self._tmp = np.zeros(4)
+        self.command = VelocityCommand()
+        self.motion = MotionFrame(n)
+        self.selection = np.array([1.0, 0.0])
+        self.executed_action = np.zeros(n)
+        self.policy_state = np.zeros(3)
+        self._waist = (joints.index("waist_yaw_joint"), joints.index("waist_roll_joint"),
+                       joints.index("waist_pitch_joint")) if "waist_yaw_joint" in joints.names else None
+
+    def update(self) -> None:
+        """Recompute derived quantities from ``state`` (once per tick, before any term runs)."""
+        quat = self.state.imu_quat_wxyz
+        rot.rotate_inverse(quat, GRAVITY_W, self.projected_gravity)
+        rot.roll_pitch_of(quat, self.roll_pitch)
+        if self._waist is None:
+            self.torso_quat_wxyz[:] = quat
+            return
+        q = self.state.q
+        iy, ir, ip = self._waist
+        rot.axis_angle_mul(quat, 2, q[iy], self._tmp)
+        rot.axis_angle_mul(self._tmp, 0, q[ir], self.torso_quat_wxyz)
+        self._tmp[:] = self.torso_quat_wxyz
+        rot.axis_angle_mul(self._tmp, 1, q[ip], self.torso_quat_wxyz)
+
+
+class ControllerState:
+    """One controller's own memory between ticks.
+
+    Attributes:
+        last_action: Previous raw action (after clip, before scaling), shape (action dim,).
+        outputs: Previous graph outputs by name (float32, graph shapes), filled by the runner.
+        phase: Gait phase of left/right foot (rad, in [-pi, pi)), shape (2,).
+        standing: True while the phase is held for standing.
+        phase_dt: Phase advance per tick (rad).
+        time_step: Motion time step fed to a motion graph (frames), shape (1, 1), float32.
+        robot_yaw: Torso heading captured when this controller last became active (rad).
+        motion_yaw: Reference heading at that moment (rad).
+        active: True while this controller drives the robot.
+    """
+
+    def __init__(self, action_dim: int, outputs: dict[str, np.ndarray], phase_dt: float) -> None:
+        self.last_action = np.zeros(action_dim)
+        self.outputs = outputs
+        self.phase = np.array([0.0, np.pi])
+        self.standing = False
+        self.phase_dt = phase_dt
+        self.time_step = np.zeros((1, 1), dtype=np.float32)
+        self.robot_yaw = 0.0
+        self.motion_yaw = 0.0
+        self.active = False
+
+    def advance_phase(self, command: VelocityCommand) -> None:
+        """Advance the gait phase one tick; hold both feet at pi while the command is ~zero."""
+        p = self.phase
+        p += self.phase_dt + np.pi
+        np.fmod(p, 2.0 * np.pi, out=p)
+        p -= np.pi
+        v = command.vel
+        if v[0] * v[0] + v[1] * v[1] < 1e-4 and abs(v[2]) < 0.01:
+            p[0] = p[1] = np.pi
+            self.standing = True
+        elif self.standing:
+            p[0], p[1] = 0.0, np.pi
+            self.standing = False

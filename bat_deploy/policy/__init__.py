@@ -1,0 +1,1 @@
+"""Policy execution: the ONNX runner and action decoding."""
