@@ -1,0 +1,141 @@
+"""The G1 wireless remote as carried in ``LowState_.wireless_remote`` (40 bytes), and operator inputs.
+
+Frame layout (little-endian): bytes 0-1 head; 2-3 ``u16`` key mask; ``f32`` at 4 ``lx``, 8 ``rx``,
+12 ``ry``, 16 L2 analog, 20 ``ly``; bytes 24-39 idle. Key bits 0..15: R1, L1, start, select, R2, L2, F1,
+F2, A, B, X, Y, up, right, down, left. Sticks are in [-1, 1] (``ly`` > 0 pushed forward, ``lx`` > 0 right).
+
+Operator mapping used by bat-deploy (the de-facto Unitree start-up sequence, plus an e-stop chord):
+
+============  ==========  ============================================================================
+input         buttons     meaning
+============  ==========  ============================================================================
+``start``     start       PASSIVE -> RAMP (interpolate to the default pose)
+``run``       A           HOLD -> RUN (policies take over)
+``stop``      select      controlled stop: DAMP, then exit
+``estop``     L1 + R1     latched emergency damping; both shoulder buttons together, so one stray
+                          thumb cannot trigger it, and it is not one of Unitree's own chords
+                          (L2+R2 is the robot's debug/damping mode, L2+B/L2+A are sport-mode chords)
+============  ==========  ============================================================================
+
+Inputs are *levels* decoded from the key mask; :class:`RemoteEdges` turns them into rising edges (a held
+button fires once), which is what a state machine should act on.
+"""
+
+from __future__ import annotations
+
+import enum
+import struct
+
+import numpy as np
+
+from bat_deploy.state import RemoteState
+
+REMOTE_BYTES = 40
+"""Size of the raw frame."""
+KEYS_OFFSET = 2
+"""Byte offset of the u16 key mask."""
+STICK_OFFSETS: tuple[int, int, int, int] = (4, 20, 8, 12)
+"""Byte offsets of the f32 sticks in :attr:`RemoteState.sticks` order (lx, ly, rx, ry)."""
+L2_ANALOG_OFFSET = 16
+"""Byte offset of the f32 analog L2 trigger."""
+
+
+class Key(enum.IntFlag):
+    """Bits of the key mask."""
+
+    R1 = 1 << 0
+    L1 = 1 << 1
+    START = 1 << 2
+    SELECT = 1 << 3
+    R2 = 1 << 4
+    L2 = 1 << 5
+    F1 = 1 << 6
+    F2 = 1 << 7
+    A = 1 << 8
+    B = 1 << 9
+    X = 1 << 10
+    Y = 1 << 11
+    UP = 1 << 12
+    RIGHT = 1 << 13
+    DOWN = 1 << 14
+    LEFT = 1 << 15
+
+
+START_KEYS = int(Key.START)
+RUN_KEYS = int(Key.A)
+STOP_KEYS = int(Key.SELECT)
+ESTOP_KEYS = int(Key.L1 | Key.R1)
+"""The e-stop chord: every one of these bits held."""
+
+
+def parse_keys(spec: str) -> int:
+    """Key mask of ``"start"``, ``"A"``, ``"L1+R1"`` ... (case-insensitive; ``estop`` = the e-stop chord).
+
+    Raises ValueError listing the valid names.
+    """
+    mask = 0
+    for name in spec.split("+"):
+        key = name.strip().upper()
+        if key == "ESTOP":
+            mask |= ESTOP_KEYS
+        elif key in Key.__members__:
+            mask |= int(Key[key])
+        else:
+            valid = ", ".join([*Key.__members__, "ESTOP"])
+            raise ValueError(f"unknown remote button {name.strip()!r}; valid: {valid}")
+    return mask
+
+
+_STICKS = struct.Struct("<ffff")
+
+
+def decode_remote(frame: bytes | bytearray | memoryview, out: RemoteState) -> None:
+    """Decode a 40-byte frame into ``out`` (keys mask and sticks lx, ly, rx, ry) in place."""
+    if len(frame) != REMOTE_BYTES:
+        raise ValueError(f"wireless_remote frame must be {REMOTE_BYTES} bytes, got {len(frame)}")
+    out.keys = int.from_bytes(frame[KEYS_OFFSET:KEYS_OFFSET + 2], "little")
+    lx, rx, ry, _l2 = _STICKS.unpack_from(frame, 4)
+    ly = struct.unpack_from("<f", frame, 20)[0]
+    out.sticks[:] = (lx, ly, rx, ry)
+
+
+def encode_remote(keys: int, sticks: np.ndarray | tuple[float, float, float, float], out: np.ndarray) -> None:
+    """Write a frame for ``keys`` and sticks (lx, ly, rx, ry) into ``out`` (uint8, shape (40,)); the
+    simulator's side. Head and idle bytes are zero; L2 analog is 1.0 when L2 is held."""
+    out[:] = 0
+    out[KEYS_OFFSET:KEYS_OFFSET + 2] = np.frombuffer(int(keys & 0xFFFF).to_bytes(2, "little"), np.uint8)
+    f = np.asarray(sticks, dtype="<f4")
+    for off, v in zip(STICK_OFFSETS, f, strict=True):
+        out[off:off + 4] = np.frombuffer(v.tobytes(), np.uint8)
+    l2 = np.float32(1.0 if keys & Key.L2 else 0.0)
+    out[L2_ANALOG_OFFSET:L2_ANALOG_OFFSET + 4] = np.frombuffer(l2.tobytes(), np.uint8)
+
+
+def held(keys: int, chord: int) -> bool:
+    """True when every bit of ``chord`` is held in ``keys``."""
+    return keys & chord == chord
+
+
+class RemoteEdges:
+    """Rising edges of the operator inputs, updated once per tick from the key mask.
+
+    After :meth:`update`, the attributes ``start``, ``run``, ``stop`` and ``estop`` are True only on the
+    tick their chord becomes fully held. ``estop`` wins: while it fires, the others are False.
+    """
+
+    def __init__(self) -> None:
+        self._prev = 0
+        self.start = self.run = self.stop = self.estop = False
+
+    def update(self, keys: int) -> None:
+        """Feed this tick's key mask."""
+        prev, self._prev = self._prev, keys
+
+        def edge(chord: int) -> bool:
+            return held(keys, chord) and not held(prev, chord)
+
+        self.estop = edge(ESTOP_KEYS)
+        busy = self.estop or held(keys, ESTOP_KEYS)
+        self.start = edge(START_KEYS) and not busy
+        self.run = edge(RUN_KEYS) and not busy
+        self.stop = edge(STOP_KEYS) and not busy
