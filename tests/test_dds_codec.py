@@ -52,6 +52,7 @@ def f32s(values: list[float]) -> np.ndarray:
     return np.asarray(values, dtype=np.float32).astype(np.float64)
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered in cast")  # random remote bytes hold NaNs
 @settings(max_examples=25, deadline=None)
 @given(lowstate)
 def test_decode_equals_idl_fields(msg: LowState_) -> None:
