@@ -19,6 +19,7 @@ its angular velocity in the pelvis frame (MuJoCo's convention).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,6 +72,42 @@ class ElasticBand:
     damping_ns_per_m: float = 300.0
     tilt_stiffness_nm_per_rad: float = 300.0
     tilt_damping_nms_per_rad: float = 20.0
+
+
+def static_stand_gains(table: JointTable = G1_29DOF) -> tuple[np.ndarray, np.ndarray]:
+    """PD gains (kp Nm/rad, kd Nm s/rad), shape (n,) each, with which a FIXED default-pose command keeps
+    the G1 upright without any balance feedback.
+
+    The table's gains (10 Hz rotor-inertia gains, ankle kp 28.5 Nm/rad) rely on a policy balancing: held
+    fixed, the robot topples forward in ~1.5 s, because sway about the ankles has a toppling stiffness
+    of m g h ~ 33 kg * 9.81 m/s^2 * 0.7 m ~ 230 Nm/rad, so each ankle needs more than ~115 Nm/rad. These
+    scale the table: ankles x10, hips/knees/waist x4, arms x1; kd by sqrt(2) on the scaled joints (the
+    PD is explicit at 200 Hz, so kd dt / inertia must stay small on the light links).
+    """
+    scale = np.ones(table.num_joints)
+    for i, name in enumerate(table.names):
+        if "ankle" in name:
+            scale[i] = 10.0
+        elif any(k in name for k in ("hip", "knee", "waist")):
+            scale[i] = 4.0
+    return table.kp * scale, table.kd * np.sqrt(np.minimum(scale, 2.0))
+
+
+def measure_physics_rate(mjcf_path: str | Path | None = None, steps: int = 2000,
+                         physics_dt_s: float = PHYSICS_DT_S) -> float:
+    """Physics-only rate of a model (physics steps per wall second): a fresh :class:`G1Physics`
+    standing under :func:`static_stand_gains`, timed over ``steps`` steps after a 0.5 s settle.
+    Real-time factor = rate * ``physics_dt_s``."""
+    phys = G1Physics(mjcf_path, physics_dt_s=physics_dt_s)
+    cmd = RobotCommand(phys.table.num_joints)
+    cmd.enable = True
+    cmd.q_target[:] = phys.table.default_pose
+    cmd.kp[:], cmd.kd[:] = static_stand_gains(phys.table)
+    phys.apply_command(cmd)
+    phys.step(round(0.5 / phys.dt))
+    t0 = time.perf_counter()
+    phys.step(steps)
+    return steps / (time.perf_counter() - t0)
 
 
 def _load_model(path: Path) -> mujoco.MjModel:

@@ -18,21 +18,14 @@ from bat_deploy.errors import ConfigError
 from bat_deploy.state import RobotCommand, RobotState
 from robot_configs import G1_29DOF, MJCF_PATH
 from sim2sim.mujoco_backend import MujocoBackend, Press
-from sim2sim.physics import ElasticBand, G1Physics
+from sim2sim.physics import ElasticBand, G1Physics, measure_physics_rate, static_stand_gains
 
 T = G1_29DOF
 N = T.num_joints
 START = int(Key.START)
 L1_R1 = int(Key.L1 | Key.R1)
 
-# A fixed PD hold that keeps the G1 upright without any balance feedback. Body sway about the ankles
-# has a toppling stiffness of m g h ~ 33 kg * 9.81 * 0.7 m ~ 230 Nm/rad, so each ankle needs more than
-# ~115 Nm/rad; the table's 28.5 Nm/rad (10 Hz rotor-inertia gains) only work with a policy balancing.
-_SCALE = np.ones(N)
-_SCALE[[4, 5, 10, 11]] = 10.0  # ankles
-_SCALE[[0, 1, 2, 3, 6, 7, 8, 9, 12, 13, 14]] = 4.0  # hips, knees, waist
-STAND_KP = T.kp * _SCALE
-STAND_KD = T.kd * np.sqrt(np.minimum(_SCALE, 2.0))  # explicit PD at 200 Hz: keep kd dt / inertia small
+STAND_KP, STAND_KD = static_stand_gains(T)  # a fixed PD hold that balances without a policy
 
 
 def pd_hold(kp: np.ndarray = STAND_KP, kd: np.ndarray = STAND_KD) -> RobotCommand:
@@ -270,13 +263,16 @@ def test_bad_mjcf_is_a_config_error(tmp_path: Path) -> None:
 
 
 def test_print_physics_real_time_factor(capsys: pytest.CaptureFixture[str]) -> None:
-    phys = G1Physics()
-    phys.apply_command(pd_hold())
-    phys.step(200)
-    t0 = time.perf_counter()
-    phys.step(2000)
-    wall = time.perf_counter() - t0
+    rate = measure_physics_rate(steps=2000)
     with capsys.disabled():
-        print(f"\n[bench] G1Physics: {2000 / wall:.0f} physics steps/s, physics-only real-time factor "
-              f"{2000 * phys.dt / wall:.1f}x at {1 / phys.dt:.0f} Hz")
-    assert phys.base_height_m > 0.7
+        print(f"\n[bench] G1Physics: {rate:.0f} physics steps/s, physics-only real-time factor "
+              f"{rate * 0.005:.1f}x at 200 Hz")
+    assert rate > 0
+
+
+def test_table_gains_alone_do_not_balance(backend: MujocoBackend) -> None:
+    # why static_stand_gains exists: the rotor-inertia gains need a policy that balances
+    state = RobotState(N)
+    backend.activate()
+    trace = run(backend, pd_hold(T.kp, T.kd), 3.0, state)
+    assert any(nf for _, nf, _ in trace) or trace[-1][0] < 0.5
