@@ -249,7 +249,7 @@ class G1Physics:
             raise ConfigError(path, "feet", f"expected collision geoms under bodies {b.feet}")
 
         # Views into MjData (stable for the life of `data`) and motor-order gathers.
-        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._ctrl = d.ctrl
         self._q = _Gather(d.qpos, m.jnt_qposadr[jids])
         self._dq = _Gather(d.qvel, m.jnt_dofadr[jids])
         self._qadr = m.jnt_qposadr[jids].copy()
@@ -277,7 +277,7 @@ class G1Physics:
         self._enabled = False
         self._lo = -np.asarray(table.effort_limit, dtype=float)
         self._hi = np.asarray(table.effort_limit, dtype=float).copy()
-        self._tau_ctrl = d.ctrl if self._ctrl_contiguous else np.zeros(n)
+        self._tau_ctrl = d.ctrl[:n] if self._ctrl_contiguous else np.zeros(n)
         self._err = np.zeros(n)
 
         # Perturbations.

@@ -17,6 +17,7 @@ from bat_deploy.dds.remote import Key
 from bat_deploy.errors import ConfigError
 from bat_deploy.state import RobotCommand, RobotState
 from robot_configs import G1_29DOF, MJCF_PATH
+from robot_configs.g1_29dof import JOINT_NAMES
 from sim2sim.mujoco_backend import MujocoBackend, Press
 from sim2sim.physics import ElasticBand, G1Physics, measure_physics_rate, static_stand_gains
 
@@ -242,6 +243,24 @@ def test_physics_step_allocates_nothing() -> None:
     assert after - before < 256, "step() retained memory"
     assert peak - before < 256, "step() built temporary arrays"
     assert after_fill - after < 256, "fill_state() retained memory"
+
+
+def test_user_model_with_other_actuator_order_is_mapped_by_name(tmp_path: Path) -> None:
+    xml = MJCF_PATH.read_text()
+    motors = re.findall(r"    <motor .*/>\n", xml)
+    assert len(motors) == N
+    path = tmp_path / "reordered.xml"
+    path.write_text(xml.replace("".join(motors), "".join(reversed(motors))))
+    ours, theirs = G1Physics(), G1Physics(path)
+    assert theirs.model.actuator(0).name == JOINT_NAMES[-1]
+    states = []
+    for phys in (ours, theirs):
+        phys.apply_command(pd_hold())
+        phys.step(200)
+        states.append(RobotState(N))
+        phys.fill_state(states[-1])
+    np.testing.assert_allclose(states[1].q, states[0].q, atol=1e-9)
+    np.testing.assert_allclose(states[1].tau_est, states[0].tau_est, atol=1e-6)
 
 
 def test_bad_mjcf_is_a_config_error(tmp_path: Path) -> None:
