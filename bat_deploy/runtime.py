@@ -1,0 +1,342 @@
+"""The runtime loop: one flat loop for every backend (G1 over DDS, MuJoCo in-process, the DDS simulator).
+
+Timing contract (50 Hz by default; ``control_dt`` from the bundle), in order every tick:
+
+1. read the newest state into the preallocated RobotState (never blocks); freshness/finiteness/tilt/limits
+2. operator inputs are polled (remote, keyboard, network) and applied to the state machine
+3. the task advances (RUN only): velocity command, motion time step, the controller the schedule wants
+4. BOTH controllers observe and infer, so their histories stay warm whichever is active
+5. the switcher decides with its guards (minimum dwell, stability gate for hand-backs)
+6. safety writes the command for the current mode (PASSIVE, RAMP, HOLD, RUN, DAMP) and the backend sends it
+7. the tick record is handed to non-blocking sinks (telemetry, recorder)
+8. wait for the next absolute deadline (lockstep simulation: physics advances to it); missed deadlines are
+   skipped and counted
+
+Nothing in 1-6 allocates, blocks on the network or waits on a sink. Every stage is timed
+(``TickRecord['stage_us']``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from bat_deploy.backend import RobotBackend
+from bat_deploy.bundle import Bundle
+from bat_deploy.controller import Controller
+from bat_deploy.gate import GateConfig, StabilityGate
+from bat_deploy.observations.context import ObsContext
+from bat_deploy.safety import DAMP, FAULT_CODE, HOLD, PASSIVE, RUN, OperatorRequest, SafetyConfig, StateMachine
+from bat_deploy.state import RobotCommand, RobotState
+from bat_deploy.switching import AGILE, STABLE, DecisionMode, ScheduleMode, Switcher
+from bat_deploy.tasks import Task, TaskRunner
+from bat_deploy.tick_record import STAGES, RunSink, new_tick_record
+from robot_configs import MJCF_PATH
+
+_S = {name: i for i, name in enumerate(STAGES)}
+
+
+class OperatorSource(Protocol):
+    """Something the loop polls once per tick for operator requests (never blocks)."""
+
+    def poll(self, state: RobotState, mode: int, t: float, req: OperatorRequest) -> None:
+        """OR this source's requests for this tick into ``req``."""
+        ...
+
+
+@dataclass
+class ScriptedOperator:
+    """The operator for unattended simulation: the command line is the start. Presses start at once,
+    then run after ``hold_s`` in HOLD."""
+
+    hold_s: float = 1.0
+    _hold_since: float | None = None
+
+    def poll(self, state: RobotState, mode: int, t: float, req: OperatorRequest) -> None:
+        if mode == PASSIVE and self._hold_since is None:
+            req.start = True
+        if mode == HOLD:
+            if self._hold_since is None:
+                self._hold_since = t
+            if t - self._hold_since >= self.hold_s:
+                req.run = True
+
+
+@dataclass
+class RunConfig:
+    """Knobs of one run.
+
+    Attributes:
+        max_s: Hard limit on run length (s of the backend clock) after start.
+        end_after_task_s: Keep running this long after the task finished (s).
+        end_after_damp_s: Stop this long after entering DAMP (s).
+        min_dwell_s: Minimum time between switches (s).
+        safety: Fault thresholds. gate: Stability-gate thresholds.
+        fall_is_fault: In simulation, a fall (non-foot contact) trips DAMP.
+    """
+
+    max_s: float = 600.0
+    end_after_task_s: float = 0.5
+    end_after_damp_s: float = 1.0
+    min_dwell_s: float = 0.5
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    gate: GateConfig = field(default_factory=GateConfig)
+    fall_is_fault: bool = True
+
+
+class Runtime:
+    """Wires a backend, a bundle and a task into the loop. See the module docstring for the tick."""
+
+    def __init__(self, backend: RobotBackend, bundle: Bundle, task: Task, *, mode: DecisionMode | None = None,
+                 operators: Sequence[OperatorSource] = (), sinks: Sequence[RunSink] = (),
+                 config: RunConfig | None = None, mjcf_path: str | None = None,
+                 on_tick: Callable[[Runtime], None] | None = None) -> None:
+        self.backend = backend
+        self.bundle = bundle
+        self.task = task
+        self.cfg = config or RunConfig()
+        self.joints = bundle.robot
+        n = self.joints.num_joints
+        self.dt = bundle.control_dt
+        self.state = RobotState(n)
+        self.command = RobotCommand(n)
+        self.ctx = ObsContext(self.state, self.joints)
+        self.controllers = [
+            Controller(slot, e.spec, e.onnx_path, self.joints, self.ctx, e.kp, e.kd, self.dt,
+                       label=f"{bundle.manifest_path} (controllers.{slot})")
+            for slot, e in bundle.controllers.items()
+        ]
+        self.clip_frames = bundle.controllers["pi_c"].clip_frames
+        self.gate = StabilityGate(mjcf_path or MJCF_PATH, self.joints, self.dt, self.cfg.gate)
+        self.switcher = Switcher(mode or ScheduleMode(), self.gate,
+                                 min_dwell_ticks=max(1, round(self.cfg.min_dwell_s / self.dt)))
+        self.sm = StateMachine(self.joints, self.cfg.safety, self.dt)
+        self.task_runner = TaskRunner(task, self.dt)
+        self.operators = list(operators)
+        self.sinks = list(sinks)
+        self.req = OperatorRequest()
+        self.rec = new_tick_record(n)
+        self.on_tick = on_tick
+        self.tick = 0
+        self.overruns = 0
+        self.run_t0: float | None = None
+        self.falls: list[tuple[float, str]] = []
+        self.switches: list[tuple[float, str, str]] = []
+        self.stop_reason = ""
+        self._events: list[dict[str, Any]] = []
+        self._q_ref = np.full(n, np.nan)
+        outs = self.controllers[AGILE].policy.outputs
+        self._ref_pos = outs["joint_pos"].reshape(-1) if "joint_pos" in outs else None
+        self._ref_vel = outs["joint_vel"].reshape(-1) if "joint_vel" in outs else None
+        self._n_transitions = 0
+
+    # ------------------------------------------------------------------------------------------------
+    def _emit(self, event: dict[str, Any]) -> None:
+        self._events.append(event)
+        for s in self.sinks:
+            s.on_event(event)
+
+    def _switch_to(self, slot: int, t: float) -> None:
+        old, new = self.controllers[1 - slot], self.controllers[slot]
+        old.deactivate()
+        new.activate()
+        self.ctx.selection[:] = (1.0, 0.0) if slot == STABLE else (0.0, 1.0)
+        self.switches.append((t, old.name, new.name))
+        self._emit({"t": t, "kind": "switch", "from": old.name, "to": new.name,
+                    "gate": {"feet_dz_m": self.gate.feet_dz_m, "pelvis_speed": self.gate.pelvis_speed,
+                             "joint_speed_rms": self.gate.joint_speed_rms}})
+
+    def _capture_reference(self) -> None:
+        # The tracker's outputs still hold the previous tick's reference (the frame the robot should be
+        # at now); keep it for the record and the motion context before this tick's inference.
+        if self._ref_pos is not None:
+            self._q_ref[:] = self._ref_pos
+            m = self.ctx.motion
+            m.joint_pos[:] = self._ref_pos
+            if self._ref_vel is not None:
+                m.joint_vel[:] = self._ref_vel
+            m.valid = True
+
+    def _prime(self) -> None:
+        for c in self.controllers:
+            if c.is_motion:
+                c.set_time_step(self.task_runner.frame)
+            c.prime()
+        self.controllers[STABLE].activate()
+
+    def run(self) -> None:
+        """Connect, run until the task ends, a DAMP settles, or ``max_s``; always close the backend and
+        the sinks (also on Ctrl-C and exceptions)."""
+        be = self.backend
+        be.connect()
+        try:
+            meta = {"bundle": self.bundle.name, "robot": self.joints.robot, "task": self.task.name,
+                    "backend": be.name, "control_dt": self.dt, "joint_names": list(self.joints.names),
+                    "mode": self.switcher.mode.name}
+            for s in self.sinks:
+                s.on_start(meta)
+            be.read(self.state)
+            self.ctx.update()
+            self._prime()
+            be.activate()
+            self._loop()
+        except KeyboardInterrupt:
+            self.stop_reason = "interrupted (Ctrl-C)"
+            self.command.set_damping(self.cfg.safety.damp_kd, self.state.q)
+            be.write(self.command)
+            raise
+        finally:
+            try:
+                be.close()
+            finally:
+                for s in self.sinks:
+                    s.close()
+
+    def _loop(self) -> None:
+        be, clock, sm, rec = self.backend, self.backend.clock, self.sm, self.rec
+        pd, pc = self.controllers
+        stage = rec["stage_us"]
+        perf = time.perf_counter_ns
+        t_start = clock.now()
+        deadline = t_start
+        damp_since: float | None = None
+        vel = self.ctx.command.vel
+        while True:
+            t0 = perf()
+            fresh = be.read(self.state)
+            t = clock.now()
+            sm.check_state(fresh, self.state, t)
+            if (self.cfg.fall_is_fault and self.state.sim.valid and self.state.sim.non_foot_contact
+                    and sm.mode != PASSIVE):
+                if not self.falls or sm.mode != DAMP:
+                    self.falls.append((t, "non-foot contact with the floor"))
+                sm.trip("fall_detected", t, "non-foot contact with the floor")
+            self.ctx.update()
+            req = self.req
+            for op in self.operators:
+                op.poll(self.state, sm.mode, t, req)
+            was_run = sm.mode == RUN
+            sm.handle(req, self.state, t)
+            req.clear()
+            if sm.mode == RUN and not was_run:
+                self.run_t0 = t
+            t1 = perf()
+            stage[_S["read"]] = (t1 - t0) * 1e-3
+
+            desired = STABLE
+            agile_active = self.switcher.active == AGILE
+            if sm.mode == RUN:
+                desired = self.task_runner.step(t - self.run_t0, agile_active, vel)
+                self.ctx.command.stand = 1.0 if vel[0] == 0.0 and vel[1] == 0.0 and vel[2] == 0.0 else 0.0
+            pc.set_time_step(self.task_runner.frame)
+            t2 = perf()
+            stage[_S["task"]] = (t2 - t1) * 1e-3
+
+            pd.observe()
+            t3 = perf()
+            pd.infer()
+            t4 = perf()
+            pc.observe()
+            self._capture_reference()
+            t5 = perf()
+            pc.infer()
+            t6 = perf()
+            stage[_S["obs_d"]] = (t3 - t2) * 1e-3
+            stage[_S["infer_d"]] = (t4 - t3) * 1e-3
+            stage[_S["obs_c"]] = (t5 - t4) * 1e-3
+            stage[_S["infer_c"]] = (t6 - t5) * 1e-3
+
+            self.gate.update(self.state)
+            if sm.mode == RUN:
+                new = self.switcher.step(desired)
+                if new is not None:
+                    self._switch_to(new, t)
+            active = self.controllers[self.switcher.active]
+            self.ctx.executed_action[:] = active.decoder.full
+            self.ctx.policy_state[0] = min(1.0, self.switcher.dwell_ticks * self.dt / 5.0)
+            self.ctx.policy_state[1] = 1.0 if self.gate.open else 0.0
+            self.ctx.policy_state[2] = self.task_runner.progress
+            t7 = perf()
+            stage[_S["switch"]] = (t7 - t6) * 1e-3
+
+            sm.command(self.state, active.q_target, active.kp, active.kd, self.command, t)
+            t8 = perf()
+            stage[_S["safety"]] = (t8 - t7) * 1e-3
+            be.write(self.command)
+            t9 = perf()
+            stage[_S["write"]] = (t9 - t8) * 1e-3
+            stage[_S["total"]] = (t9 - t0) * 1e-3
+
+            self._fill_record(t, active, desired)
+            for s in self.sinks:
+                s.on_tick(rec)
+            if len(sm.transitions) != self._n_transitions:
+                for tr in sm.transitions[self._n_transitions:]:
+                    self._emit({"t": tr[0], "kind": "transition", "from": tr[1], "to": tr[2], "why": tr[3]})
+                    if tr[2] == "DAMP":
+                        self._emit({"t": tr[0], "kind": "fault", "fault": sm.reason})
+                self._n_transitions = len(sm.transitions)
+            if self.on_tick is not None:
+                self.on_tick(self)
+            self.tick += 1
+
+            # ---- end conditions
+            if sm.mode == DAMP:
+                damp_since = t if damp_since is None else damp_since
+                if t - damp_since >= self.cfg.end_after_damp_s:
+                    self.stop_reason = f"DAMP: {sm.reason}"
+                    return
+            if self.task_runner.done and self.switcher.active == STABLE:
+                end = self.task_runner.seg_end_s[-1] + (self.run_t0 or 0.0)
+                if t - end >= self.cfg.end_after_task_s:
+                    self.stop_reason = "task complete"
+                    return
+            if t - t_start >= self.cfg.max_s:
+                self.stop_reason = f"time limit {self.cfg.max_s:.0f} s"
+                return
+
+            # ---- wait for the next absolute deadline; skip (and count) missed ones
+            deadline += self.dt
+            now = clock.now()
+            late = now > deadline
+            sm.note_overrun(late and be.realtime, now)
+            if late and be.realtime:
+                missed = int((now - deadline) / self.dt) + 1
+                self.overruns += missed
+                deadline += missed * self.dt
+            clock.wait_until(deadline)
+
+    def _fill_record(self, t: float, active: Controller, desired: int) -> None:
+        rec, st = self.rec, self.state
+        rec["t"] = t
+        rec["tick"] = self.tick
+        rec["robot_tick"] = st.tick
+        rec["mode"] = self.sm.mode
+        rec["active"] = self.switcher.active
+        rec["segment"] = self.task_runner.index if self.sm.mode == RUN else -1
+        rec["q"] = st.q
+        rec["dq"] = st.dq
+        rec["q_target"] = self.command.q_target
+        pc = self.controllers[AGILE]
+        if self.sm.mode == RUN and self.switcher.active == AGILE and self._ref_pos is not None:
+            rec["q_ref"] = self._q_ref
+        else:
+            rec["q_ref"] = self.joints.default_pose
+        rec["action_d"] = self.controllers[STABLE].decoder.full
+        rec["action_c"] = pc.decoder.full
+        rec["imu_quat_wxyz"] = st.imu_quat_wxyz
+        rec["gyro"] = st.gyro
+        rec["base_pos_w"] = st.sim.base_pos_w if st.sim.valid else np.nan
+        rec["cmd_vel"] = self.ctx.command.vel
+        rec["omega"] = np.nan
+        rec["signals"] = np.nan
+        rec["overruns"] = self.overruns
+        rec["fault"] = self.sm.fault
+        _ = (desired, active)
+
+
+__all__ = ["FAULT_CODE", "RunConfig", "Runtime", "ScriptedOperator"]

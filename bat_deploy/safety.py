@@ -1,0 +1,207 @@
+"""Operator state machine, fault monitor and the stability gate for switching.
+
+State machine (nothing starts without an operator action)::
+
+    PASSIVE --start--> RAMP --(ramp done)--> HOLD --run--> RUN
+       ^                                                    |
+       +------------------reset------------------ DAMP <----+ stop / e-stop / any fault (from any mode)
+
+PASSIVE: motors disabled, zero torque. RAMP: linear interpolation from the measured pose to the default
+pose (``ramp_s``) with default gains. HOLD: default pose. RUN: the active policy's targets. DAMP: kp = 0,
+kd = ``damp_kd`` — latched: only ``reset`` leaves it, to PASSIVE, and never restarts motion by itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bat_deploy.state import RobotCommand, RobotState
+from bat_deploy.tick_record import MODES
+from robot_configs.g1_29dof import JointTable
+
+PASSIVE, RAMP, HOLD, RUN, DAMP = range(5)
+
+FAULTS: dict[int, str] = {
+    0: "none",
+    1: "stale_state",
+    2: "non_finite_state",
+    3: "non_finite_action",
+    4: "excessive_tilt",
+    5: "joint_out_of_limits",
+    6: "persistent_overruns",
+    7: "operator_estop",
+    8: "operator_stop",
+    9: "backend_fault",
+    10: "fall_detected",
+}
+"""Fault codes as recorded in ``TickRecord['fault']``."""
+FAULT_CODE = {v: k for k, v in FAULTS.items()}
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Thresholds of the fault monitor.
+
+    Attributes:
+        ramp_s: Duration of the ramp to the default pose (s).
+        max_tilt_rad: Largest pelvis tilt from upright before DAMP (rad).
+        joint_limit_margin_rad: How far outside its position limits a joint may be before DAMP (rad).
+        max_stale_ticks: Consecutive ticks without fresh state before DAMP.
+        max_overrun_streak: Consecutive missed deadlines before DAMP.
+        damp_kd: Damping gain in DAMP (Nm s/rad).
+    """
+
+    ramp_s: float = 2.0
+    max_tilt_rad: float = 1.0
+    joint_limit_margin_rad: float = 0.3
+    max_stale_ticks: int = 5
+    max_overrun_streak: int = 10
+    damp_kd: float = 8.0
+
+
+@dataclass
+class OperatorRequest:
+    """Operator inputs merged from the remote, keyboard and network for one tick (edge-triggered)."""
+
+    start: bool = False
+    run: bool = False
+    stop: bool = False
+    estop: bool = False
+    reset: bool = False
+
+    def clear(self) -> None:
+        """Reset every request (called after each tick)."""
+        self.start = self.run = self.stop = self.estop = self.reset = False
+
+
+@dataclass
+class StateMachine:
+    """The operator state machine plus the fault latch.
+
+    Attributes:
+        mode: Current mode (index into ``MODES``).
+        fault: Latched fault code (0 = none).
+        reason: Human-readable reason of the last DAMP.
+    """
+
+    joints: JointTable
+    cfg: SafetyConfig = field(default_factory=SafetyConfig)
+    control_dt: float = 0.02
+    mode: int = PASSIVE
+    fault: int = 0
+    reason: str = ""
+    transitions: list[tuple[float, str, str, str]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._ramp_from = np.zeros(self.joints.num_joints)
+        self._ramp_k = 0
+        self._ramp_n = max(1, round(self.cfg.ramp_s / self.control_dt))
+        self._stale = 0
+        self._overrun_streak = 0
+        self._cos_tilt = float(np.cos(self.cfg.max_tilt_rad))
+        self._lo = self.joints.pos_lower - self.cfg.joint_limit_margin_rad
+        self._hi = self.joints.pos_upper + self.cfg.joint_limit_margin_rad
+
+    @property
+    def mode_name(self) -> str:
+        """Name of the current mode."""
+        return MODES[self.mode]
+
+    def _go(self, mode: int, t: float, why: str) -> None:
+        self.transitions.append((t, MODES[self.mode], MODES[mode], why))
+        self.mode = mode
+
+    def trip(self, fault: str, t: float, detail: str = "") -> None:
+        """Enter DAMP and latch ``fault`` (a FAULTS name). A later fault does not overwrite the first."""
+        if self.mode == DAMP:
+            return
+        self.fault = FAULT_CODE[fault]
+        self.reason = fault + (f": {detail}" if detail else "")
+        self._go(DAMP, t, self.reason)
+
+    def handle(self, req: OperatorRequest, state: RobotState, t: float) -> None:
+        """Apply operator requests (e-stop first; it overrides everything)."""
+        if req.estop:
+            self.trip("operator_estop", t)
+            return
+        if req.stop and self.mode != PASSIVE:
+            self.trip("operator_stop", t)
+            return
+        if self.mode == PASSIVE and req.start:
+            self._ramp_from[:] = state.q
+            self._ramp_k = 0
+            self._go(RAMP, t, "start")
+        elif self.mode == HOLD and req.run:
+            self._go(RUN, t, "run")
+        elif self.mode == DAMP and req.reset:
+            self.fault = 0
+            self.reason = ""
+            self._go(PASSIVE, t, "reset")
+
+    def check_state(self, fresh: bool, state: RobotState, t: float) -> None:
+        """Fault checks on the state of this tick (stale, non-finite, tilt, joint limits)."""
+        if self.mode == DAMP:
+            return
+        if not fresh:
+            self._stale += 1
+            if self._stale >= self.cfg.max_stale_ticks and self.mode != PASSIVE:
+                self.trip("stale_state", t, f"no fresh lowstate for {self._stale} ticks")
+            return
+        self._stale = 0
+        if not state.is_finite():
+            if self.mode != PASSIVE:
+                self.trip("non_finite_state", t)
+            return
+        if self.mode == PASSIVE:
+            return
+        w, x, y, _z = state.imu_quat_wxyz
+        up_z = 1.0 - 2.0 * (x * x + y * y)  # z component of the body z axis in the world frame
+        if up_z < self._cos_tilt:
+            self.trip("excessive_tilt", t, f"pelvis tilt {np.degrees(np.arccos(max(-1.0, min(1.0, up_z)))):.0f} deg")
+            return
+        q = state.q
+        if (q < self._lo).any() or (q > self._hi).any():
+            bad = int(np.argmax((q < self._lo) | (q > self._hi)))
+            self.trip("joint_out_of_limits", t, f"{self.joints.names[bad]} at {q[bad]:.2f} rad")
+
+    def note_overrun(self, overrun: bool, t: float) -> None:
+        """Count consecutive missed deadlines; a persistent streak trips DAMP."""
+        self._overrun_streak = self._overrun_streak + 1 if overrun else 0
+        if self._overrun_streak >= self.cfg.max_overrun_streak and self.mode in (RAMP, HOLD, RUN):
+            self.trip("persistent_overruns", t, f"{self._overrun_streak} deadlines missed in a row")
+
+    def command(self, state: RobotState, policy_target: np.ndarray, kp: np.ndarray, kd: np.ndarray,
+                cmd: RobotCommand, t: float) -> None:
+        """Write this tick's command for the current mode into ``cmd`` (in place)."""
+        m = self.mode
+        if m == PASSIVE:
+            cmd.set_passive()
+            return
+        if m == DAMP:
+            cmd.set_damping(self.cfg.damp_kd, state.q)
+            return
+        cmd.enable = True
+        cmd.dq_target.fill(0.0)
+        cmd.tau_ff.fill(0.0)
+        if m == RUN:
+            if not np.isfinite(policy_target).all():
+                self.trip("non_finite_action", t)
+                cmd.set_damping(self.cfg.damp_kd, state.q)
+                return
+            np.clip(policy_target, self.joints.pos_lower, self.joints.pos_upper, out=cmd.q_target)
+            cmd.kp[:] = kp
+            cmd.kd[:] = kd
+            return
+        cmd.kp[:] = self.joints.kp
+        cmd.kd[:] = self.joints.kd
+        if m == RAMP:
+            self._ramp_k += 1
+            a = min(1.0, self._ramp_k / self._ramp_n)
+            np.multiply(self._ramp_from, 1.0 - a, out=cmd.q_target)
+            cmd.q_target += a * self.joints.default_pose
+            if self._ramp_k >= self._ramp_n:
+                self._go(HOLD, t, "ramp done")
+        else:
+            cmd.q_target[:] = self.joints.default_pose

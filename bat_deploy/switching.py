@@ -1,0 +1,107 @@
+"""Choosing the active controller: decision modes behind one small interface, plus deployment guards.
+
+A decision mode proposes a controller slot; :class:`Switcher` applies the guards before anything changes:
+a minimum dwell, and the stability gate for every hand-over to the stable controller (switching into
+the agile tracker is not gated: from the stable controller's stance it survived 40/40 in the reference
+measurements). Learned modes (pi_sw, option head, BAT fusion) plug in as further DecisionModes and are
+consulted every ``period_ticks`` (5 Hz at 50 Hz control).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from bat_deploy.gate import StabilityGate
+
+SLOTS = ("pi_d", "pi_c")
+STABLE, AGILE = 0, 1
+
+
+class DecisionMode(Protocol):
+    """Proposes which controller should drive the robot.
+
+    Attributes:
+        name: Mode name (``schedule``, ``fixed_d``, ``fixed_c``, ...).
+        period_ticks: Decide every this many ticks.
+    """
+
+    name: str
+    period_ticks: int
+
+    def propose(self, desired_by_task: int, active: int) -> int:
+        """The slot index (0 = pi_d, 1 = pi_c) this mode wants now."""
+        ...
+
+
+@dataclass
+class ScheduleMode:
+    """The task's scripted schedule: pi_C during dance segments, pi_D otherwise."""
+
+    name: str = "schedule"
+    period_ticks: int = 1
+
+    def propose(self, desired_by_task: int, active: int) -> int:
+        return desired_by_task
+
+
+@dataclass
+class FixedMode:
+    """Always the same controller (``fixed_d`` / ``fixed_c``)."""
+
+    slot: int
+    name: str = "fixed"
+    period_ticks: int = 1
+
+    def propose(self, desired_by_task: int, active: int) -> int:
+        return self.slot
+
+
+def make_mode(name: str) -> DecisionMode:
+    """Decision mode by name; unknown names list the choices."""
+    modes = {"schedule": ScheduleMode, "fixed_d": lambda: FixedMode(STABLE, "fixed_d"),
+             "fixed_c": lambda: FixedMode(AGILE, "fixed_c")}
+    try:
+        return modes[name]()
+    except KeyError:
+        raise ValueError(f"unknown decision mode {name!r}; choose one of: {', '.join(modes)}") from None
+
+
+@dataclass
+class Switcher:
+    """Applies a decision mode with the deployment guards.
+
+    Attributes:
+        active: Slot driving the robot now.
+        dwell_ticks: Ticks since the last switch.
+        min_dwell_ticks: Minimum ticks between switches.
+        blocked_by_gate: Ticks a wanted hand-over to pi_D has been waiting for the gate.
+    """
+
+    mode: DecisionMode
+    gate: StabilityGate
+    min_dwell_ticks: int = 25
+    active: int = STABLE
+    dwell_ticks: int = 0
+    blocked_by_gate: int = 0
+    _tick: int = 0
+
+    def step(self, desired_by_task: int) -> int | None:
+        """Advance one tick; returns the new slot when a switch happens now, else None."""
+        self._tick += 1
+        self.dwell_ticks += 1
+        if self._tick % self.mode.period_ticks:
+            return None
+        want = self.mode.propose(desired_by_task, self.active)
+        if want == self.active:
+            self.blocked_by_gate = 0
+            return None
+        if self.dwell_ticks < self.min_dwell_ticks:
+            return None
+        if want == STABLE and not self.gate.open:
+            self.blocked_by_gate += 1
+            return None
+        self.active = want
+        self.dwell_ticks = 0
+        self.blocked_by_gate = 0
+        return want

@@ -1,0 +1,215 @@
+"""Tasks: what the robot is asked to do, as a YAML list of segments.
+
+Segments run back to back from the moment the operator puts the runtime in RUN::
+
+    schema: bat-deploy/task@1
+    name: default-demo
+    segments:
+      - {kind: stand, duration_s: 3}
+      - {kind: walk, duration_s: 8, vx: 0.5, vy: 0.0, yaw_rate: 0.0}    # m/s, m/s, rad/s
+      - {kind: dance, frames: [0, 1000]}                                 # clip frame range (50 Hz)
+
+``stand`` and ``walk`` feed the velocity controller's command; ``dance`` feeds the motion tracker's time
+step. The scripted schedule asks for pi_C during dance segments and pi_D otherwise; whether and when the
+switch actually happens is decided by the switcher's gates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from bat_deploy.errors import ConfigError
+from bat_deploy.spec import load_yaml
+
+TASK_SCHEMA = "bat-deploy/task@1"
+SEGMENT_KINDS = ("stand", "walk", "dance")
+DEFAULT_TASK = Path(__file__).with_name("data") / "default_task.yaml"
+"""The embedded default demo task (stand, walk, stand, dance phrase, stand)."""
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One task segment.
+
+    Attributes:
+        kind: ``stand``, ``walk`` or ``dance``.
+        name: Label for reports (defaults to ``<kind><index>``).
+        duration_s: Length (s); for dance, (frame_end - frame_start) * control_dt.
+        vel: (vx m/s, vy m/s, yaw rate rad/s) for walk; zeros otherwise.
+        frames: (start, end) clip frames for dance; None otherwise.
+    """
+
+    kind: str
+    name: str
+    duration_s: float
+    vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    frames: tuple[int, int] | None = None
+
+    @property
+    def controller(self) -> str:
+        """The controller slot the scripted schedule asks for during this segment."""
+        return "pi_c" if self.kind == "dance" else "pi_d"
+
+
+@dataclass(frozen=True)
+class Task:
+    """A validated task: segments with their start times (s since RUN)."""
+
+    name: str
+    segments: tuple[Segment, ...]
+    starts_s: tuple[float, ...]
+    source: str
+
+    @property
+    def duration_s(self) -> float:
+        """Total length (s)."""
+        return self.starts_s[-1] + self.segments[-1].duration_s if self.segments else 0.0
+
+    def segment_at(self, t_s: float) -> int:
+        """Index of the segment running at ``t_s`` (s since RUN); the last one after the end."""
+        idx = 0
+        for i, s in enumerate(self.starts_s):
+            if t_s >= s:
+                idx = i
+        return idx
+
+
+def _number(seg: dict, key: str, default: float, src: str, where: str, lo: float, hi: float) -> float:
+    v = seg.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
+        raise ConfigError(src, f"{where}.{key}", f"is {v!r}; expected a number in [{lo}, {hi}]")
+    return float(v)
+
+
+def parse_task(doc: object, src: str | Path, control_dt: float = 0.02, clip_frames: int | None = None) -> Task:
+    """Validate a task mapping into a Task. ``clip_frames`` bounds dance frame ranges when known."""
+    src = str(src)
+    if not isinstance(doc, dict):
+        raise ConfigError(src, "", f"is {type(doc).__name__}; expected a mapping with 'segments'")
+    if doc.get("schema", TASK_SCHEMA) != TASK_SCHEMA:
+        raise ConfigError(src, "schema", f"is {doc.get('schema')!r}; expected {TASK_SCHEMA!r}")
+    raw = doc.get("segments")
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(src, "segments", f"is {raw!r}; expected a non-empty list of segments")
+    segs: list[Segment] = []
+    starts: list[float] = []
+    t = 0.0
+    for i, seg in enumerate(raw):
+        where = f"segments[{i}]"
+        if not isinstance(seg, dict):
+            raise ConfigError(src, where, f"is {seg!r}; expected a mapping with 'kind'")
+        kind = seg.get("kind")
+        if kind not in SEGMENT_KINDS:
+            raise ConfigError(src, f"{where}.kind", f"is {kind!r}; expected one of {', '.join(SEGMENT_KINDS)}")
+        allowed = {"kind", "name", "duration_s", "vx", "vy", "yaw_rate", "frames"}
+        unknown = set(seg) - allowed
+        if unknown:
+            raise ConfigError(src, where, f"has unknown keys {sorted(unknown)}; expected some of {sorted(allowed)}")
+        name = str(seg.get("name", f"{kind}{i}"))
+        if kind == "dance":
+            fr = seg.get("frames")
+            if (not isinstance(fr, list) or len(fr) != 2 or not all(isinstance(x, int) and not isinstance(x, bool)
+                                                                     for x in fr) or not 0 <= fr[0] < fr[1]):
+                raise ConfigError(src, f"{where}.frames", f"is {fr!r}; expected [start, end] clip frames with "
+                                                          "0 <= start < end")
+            if clip_frames is not None and fr[1] > clip_frames:
+                raise ConfigError(src, f"{where}.frames", f"ends at frame {fr[1]}; the clip has {clip_frames} frames")
+            dur = (fr[1] - fr[0]) * control_dt
+            segs.append(Segment(kind, name, dur, frames=(fr[0], fr[1])))
+        else:
+            dur = _number(seg, "duration_s", -1.0, src, where, 0.02, 3600.0)
+            vel = (0.0, 0.0, 0.0)
+            if kind == "walk":
+                vel = (_number(seg, "vx", 0.0, src, where, -1.0, 1.0), _number(seg, "vy", 0.0, src, where, -1.0, 1.0),
+                       _number(seg, "yaw_rate", 0.0, src, where, -1.0, 1.0))
+            segs.append(Segment(kind, name, dur, vel=vel))
+        starts.append(t)
+        t += segs[-1].duration_s
+    return Task(name=str(doc.get("name", Path(src).stem)), segments=tuple(segs), starts_s=tuple(starts), source=src)
+
+
+def load_task(path: str | Path | None = None, control_dt: float = 0.02, clip_frames: int | None = None) -> Task:
+    """Load a task file (None = the embedded default demo)."""
+    path = DEFAULT_TASK if path is None else Path(path)
+    return parse_task(load_yaml(path), path, control_dt, clip_frames)
+
+
+class TaskRunner:
+    """Steps a task once per tick during RUN: which segment runs, the velocity command, the motion time
+    step and the controller the schedule asks for.
+
+    Stand and walk segments last their duration. A dance segment starts its clip when the agile
+    controller takes over and ends when its last frame has been played; until the hand-back the reference
+    is held at the phrase's last frame. Before a dance, the tracker's time step rests at that phrase's
+    first frame so its reference (and histories) are ready when it takes over.
+
+    Attributes:
+        index: Current segment index. frame: Motion time step to feed the tracker (frames).
+        done: True once the last segment has finished.
+    """
+
+    def __init__(self, task: Task, control_dt: float) -> None:
+        self.task = task
+        self.dt = control_dt
+        self.index = 0
+        self.seg_ticks = 0
+        self.frame = float(self._next_dance_start(0))
+        self.done = False
+        self.seg_start_s: list[float] = [0.0] * len(task.segments)
+        self.seg_end_s: list[float] = [float("nan")] * len(task.segments)
+        self._t = 0.0
+
+    def _next_dance_start(self, i: int) -> int:
+        for s in self.task.segments[i:]:
+            if s.frames is not None:
+                return s.frames[0]
+        return 0
+
+    @property
+    def segment(self) -> Segment:
+        """The current segment."""
+        return self.task.segments[self.index]
+
+    @property
+    def progress(self) -> float:
+        """Fraction of the current segment done (0-1)."""
+        s = self.segment
+        if s.frames is not None:
+            return min(1.0, (self.frame - s.frames[0]) / (s.frames[1] - s.frames[0]))
+        return min(1.0, self.seg_ticks * self.dt / s.duration_s)
+
+    def step(self, t_s: float, agile_active: bool, vel_out: object) -> int:
+        """Advance one tick at run time ``t_s``; writes the velocity command into ``vel_out`` (3,) and
+        returns the slot the schedule asks for (0 = pi_d, 1 = pi_c)."""
+        self._t = t_s
+        s = self.segment
+        if not self.done:
+            finished = False
+            if s.frames is not None:
+                if agile_active:
+                    self.frame = min(self.frame + 1.0, float(s.frames[1]))
+                    finished = self.frame >= s.frames[1]
+            else:
+                finished = (self.seg_ticks + 1) * self.dt >= s.duration_s - 1e-9
+            self.seg_ticks += 1
+            if finished:
+                self.seg_end_s[self.index] = t_s
+                if self.index + 1 < len(self.task.segments):
+                    self.index += 1
+                    self.seg_ticks = 0
+                    self.seg_start_s[self.index] = t_s
+                    nxt = self.segment
+                    if nxt.frames is not None and not agile_active:
+                        self.frame = float(nxt.frames[0])
+                    elif nxt.frames is not None:
+                        self.frame = float(nxt.frames[0])
+                else:
+                    self.done = True
+            s = self.segment
+        if s.frames is None and not agile_active:
+            self.frame = float(self._next_dance_start(self.index))
+        vel_out[0], vel_out[1], vel_out[2] = s.vel if not self.done else (0.0, 0.0, 0.0)
+        if s.frames is not None and not self.done:
+            return 1
+        return 0
