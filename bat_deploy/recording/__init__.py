@@ -1,0 +1,1 @@
+"""Run recording: the crash-safe MCAP recorder and its reader."""
