@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -89,7 +90,8 @@ def test_monitor_data_layer_receives_a_50hz_run(make_link, client) -> None:
     assert np.isfinite(s.omega) and all(0.0 <= v <= 1.0 for v in s.signals)
     assert s.meta["backend"] == "synthetic"
 
-    replies = [r.ok.payload.to_string() for r in client._session.get("bat/g1/info/status", timeout=2.0) if r.ok]
+    got = client._session.get("bat/g1/info/status", timeout=2.0)
+    replies = [r.ok.payload.to_string() for r in got if r.ok]
     status = json.loads(replies[0])
     assert status["tick"] == 119 and status["mode"] == "RUN" and status["ticks_dropped"] == 0
     assert status["commands_enabled"] is False and status["networked"] is False
@@ -147,7 +149,7 @@ def test_commands_refused_when_not_enabled(make_link, client) -> None:
     assert wait_until(lambda: link.commands.refused == 4)
     req = inputs.poll()
     assert not (req.start or req.run or req.estop) and req.task is None and not req.cmd_vel.any()
-    assert wait_until(lambda: sum(1 for e in client.model.snapshot().events if e.get("kind") == "command") >= 1)
+    assert wait_until(lambda: any(e.get("kind") == "command" for e in client.model.snapshot().events))
     ack = next(e for e in client.model.snapshot().events if e.get("kind") == "command")
     assert ack["accepted"] is False and "not enabled" in ack["reason"]
 
@@ -227,7 +229,8 @@ def test_authenticated_link_refuses_unauthenticated_operators(tmp_path: Path, en
     try:
         assert link.link.info.authenticated
         anonymous = tmp_path / "anon.json5"
-        anonymous.write_text(json.dumps({"mode": "client", "connect": {"endpoints": [endpoint], "timeout_ms": 500}}))
+        anonymous.write_text(json.dumps({"mode": "client",
+                                         "connect": {"endpoints": [endpoint], "timeout_ms": 500}}))
         with pytest.raises(zenoh.ZError):
             zenoh.open(client_session_config(config_file=anonymous))
         good = tmp_path / "operator.json5"
@@ -254,7 +257,7 @@ def test_authenticated_link_refuses_unauthenticated_operators(tmp_path: Path, en
 def test_network_config_validation(tmp_path: Path) -> None:
     lan = "tcp/192.168.123.164:7450"  # validated only, never opened
     f = _robot_config_file(tmp_path, lan)
-    with pytest.raises(ConfigError, match="transport.auth.usrpwd.dictionary_file"):
+    with pytest.raises(ConfigError, match=re.escape("transport.auth.usrpwd.dictionary_file")):
         robot_session_config(TelemetryConfig(zenoh_config=f, commands_enabled=True))
     zcfg, info = robot_session_config(TelemetryConfig(zenoh_config=f))  # telemetry only: allowed
     assert info.networked and not info.authenticated
@@ -271,13 +274,13 @@ def test_network_config_validation(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"listen.endpoints\[0\]"):
         robot_session_config(TelemetryConfig(zenoh_config=_robot_config_file(tmp_path, "tcp/0.0.0.0:7450")))
     (tmp_path / "nolisten.json5").write_text('{mode: "peer"}')
-    with pytest.raises(ConfigError, match="listen.endpoints"):
+    with pytest.raises(ConfigError, match=re.escape("listen.endpoints")):
         robot_session_config(TelemetryConfig(zenoh_config=tmp_path / "nolisten.json5"))
     noisy = {"scouting": {"multicast": {"enabled": True}}}
-    with pytest.raises(ConfigError, match="scouting.multicast.enabled"):
+    with pytest.raises(ConfigError, match=re.escape("scouting.multicast.enabled")):
         robot_session_config(TelemetryConfig(zenoh_config=_robot_config_file(tmp_path, lan, **noisy)))
     (tmp_path / "bad.json5").write_text('{mode: "peer", bogus: 1}')
-    with pytest.raises(ConfigError, match="bad.json5"):
+    with pytest.raises(ConfigError, match=re.escape("bad.json5")):
         robot_session_config(TelemetryConfig(zenoh_config=tmp_path / "bad.json5"))
     with pytest.raises(ConfigError, match="endpoint"):
         TelemetryConfig(endpoint=lan)
