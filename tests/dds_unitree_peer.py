@@ -6,7 +6,8 @@ multicast off and the given port base (the SDK only takes domain 0). Prints one 
 
 * ``listen``: a snapshot of ``read_low_state()`` and ``read_incoming_command()`` whenever either changes;
 * ``talk``: publishes a lowstate (``publish_low_state``) and writes a lowcmd (``write_low_command``) at
-  100 Hz, printing what it sent once at start.
+  100 Hz, printing what it sent once at start;
+* ``switcher``: answers the motion_switcher RPC as a robot would (``enable_motion_switcher_responder``).
 """
 
 from __future__ import annotations
@@ -75,11 +76,17 @@ def talk(robot: ui.UnitreeInterface, seconds: float) -> None:
         time.sleep(0.01)
 
 
+def switcher(robot: ui.UnitreeInterface, seconds: float) -> None:
+    robot.enable_motion_switcher_responder()
+    print(json.dumps({"ready": True}), flush=True)
+    time.sleep(seconds)
+
+
 def main() -> None:
     mode, port_base, seconds = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
     xml = cyclonedds_xml("lo", port_base)
     robot = ui.create_robot("lo", ui.RobotType.G1, ui.MessageType.HG, dds_config=xml)
-    {"listen": listen, "talk": talk}[mode](robot, seconds)
+    {"listen": listen, "talk": talk, "switcher": switcher}[mode](robot, seconds)
 
 
 if __name__ == "__main__":

@@ -165,3 +165,21 @@ def test_we_decode_what_the_sdk_writes_and_reject_bad_crc(participant) -> None:
         bad = bytearray(raw)
         bad[-3] ^= 0x01
         assert not check(bad)
+
+
+def test_motion_switcher_rpc_talks_to_unitrees_service(participant) -> None:
+    # The SDK's simulated MotionSwitcher service (its C++ RPC server): our Request_/Response_ types match
+    # Unitree's, and CheckMode / ReleaseMode round-trip.
+    from bat_deploy.dds.motion_switcher import MotionSwitcherClient, release_builtin_controller
+
+    peer = start_peer("switcher", 20.0)
+    try:
+        client = MotionSwitcherClient(participant, timeout_s=8.0)
+        assert client.check_mode().name == ""
+        assert client.release_mode() == 0
+        said: list[str] = []
+        assert release_builtin_controller(participant, said.append).name == ""
+        assert said == ["motion_switcher: no built-in controller active; nothing to release"]
+    finally:
+        peer.terminate()
+        peer.communicate(timeout=10)

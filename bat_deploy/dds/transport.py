@@ -66,6 +66,11 @@ def open_participant(interface: str, domain: int, port_base: int = DEFAULT_PORT_
     return DomainParticipant(domain)
 
 
+def close_participant(participant: DomainParticipant) -> None:
+    """Delete a participant and every entity it owns now (idempotent)."""
+    participant.__del__()
+
+
 class RawWriter:
     """Writes pre-encoded wire samples (header + payload) of ``idl_type`` on ``topic``."""
 
@@ -79,6 +84,10 @@ class RawWriter:
         ret = ddspy_write(self.writer._ref, sample)
         if ret < 0:
             raise DDSException(ret, f"writing {self.topic.name}")
+
+    def close(self) -> None:
+        """Delete the DDS writer now (idempotent)."""
+        self.writer.__del__()  # cyclonedds deletes an entity in __del__, guarded against doing it twice
 
     def matched_readers(self) -> int:
         """Readers currently matched to this writer."""
@@ -106,6 +115,10 @@ class RawReader:
         if isinstance(got, int):
             raise DDSException(got, f"taking {self.topic.name}")
         return [raw for raw, info in got if info.valid_data]
+
+    def close(self) -> None:
+        """Delete the DDS reader and its listener now (idempotent): no callback runs after this returns."""
+        self.reader.__del__()
 
     def matched_writers(self) -> int:
         """Writers currently matched to this reader (e.g. someone else publishing rt/lowcmd)."""
