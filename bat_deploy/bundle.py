@@ -32,7 +32,13 @@ from typing import Any
 import numpy as np
 
 from bat_deploy.errors import ConfigError
-from bat_deploy.spec import ControllerSpec, builtin_spec, load_controller_spec, load_yaml, parse_controller_spec
+from bat_deploy.spec import (
+    ControllerSpec,
+    builtin_spec,
+    load_controller_spec,
+    load_yaml,
+    parse_controller_spec,
+)
 from robot_configs import get_robot
 from robot_configs.g1_29dof import JointTable
 
@@ -200,9 +206,12 @@ def load_bundle(path: str | Path | None = None) -> Bundle:
         else:
             names_src = f"{where}.joint_names"
         if names is not None and list(names) != list(robot.names):
-            diff = next(i for i, (a, b) in enumerate(zip(list(names) + [None] * 99, robot.names)) if a != b)
-            got = names[diff] if diff < len(names) else "<missing>"
-            raise ConfigError(src, names_src, f"joint {diff} is {got!r}; the {robot.robot} motor order expects "
+            names = [str(x) for x in names]
+            if len(names) != robot.num_joints:
+                raise ConfigError(src, names_src, f"lists {len(names)} joints; {robot.robot} has {robot.num_joints} "
+                                                  f"(expected, in motor order: {', '.join(robot.names)})")
+            diff = next(i for i, (a, b) in enumerate(zip(names, robot.names, strict=True)) if a != b)
+            raise ConfigError(src, names_src, f"joint {diff} is {names[diff]!r}; the {robot.robot} motor order expects "
                                               f"{robot.names[diff]!r} (policy and robot joint orders must match)")
         kp, kd = _gains(e, meta, robot, src, where)
         clip = e.get("clip_frames")

@@ -66,6 +66,7 @@ class StabilityGate:
         self._prev_mid = np.zeros(3)
         self._mid = np.zeros(3)
         self._has_prev = False
+        self._cos_tilt = float(np.cos(self.cfg.max_sole_tilt_rad))
         self._streak = 0
         self.open = False
         self.feet_dz_m = 0.0
@@ -84,7 +85,7 @@ class StabilityGate:
         zl, zr = d.xpos[lf, 2], d.xpos[rf, 2]
         self.feet_dz_m = abs(zl - zr)
         # sole level: body z axis of each foot close to world z (xmat row-major, element [2,2])
-        level = d.xmat[lf, 8] > np.cos(self.cfg.max_sole_tilt_rad) and d.xmat[rf, 8] > np.cos(self.cfg.max_sole_tilt_rad)
+        level = d.xmat[lf, 8] > self._cos_tilt and d.xmat[rf, 8] > self._cos_tilt
         self.both_feet_down = bool(self.feet_dz_m < self.cfg.feet_dz_m and level)
         np.add(d.xpos[lf], d.xpos[rf], out=self._mid)
         self._mid *= 0.5

@@ -30,7 +30,16 @@ from bat_deploy.bundle import Bundle
 from bat_deploy.controller import Controller
 from bat_deploy.gate import GateConfig, StabilityGate
 from bat_deploy.observations.context import ObsContext
-from bat_deploy.safety import DAMP, FAULT_CODE, HOLD, PASSIVE, RUN, OperatorRequest, SafetyConfig, StateMachine
+from bat_deploy.safety import (
+    DAMP,
+    FAULT_CODE,
+    HOLD,
+    PASSIVE,
+    RUN,
+    OperatorRequest,
+    SafetyConfig,
+    StateMachine,
+)
 from bat_deploy.state import RobotCommand, RobotState
 from bat_deploy.switching import AGILE, STABLE, DecisionMode, ScheduleMode, Switcher
 from bat_deploy.tasks import Task, TaskRunner
@@ -51,9 +60,11 @@ class OperatorSource(Protocol):
 @dataclass
 class ScriptedOperator:
     """The operator for unattended simulation: the command line is the start. Presses start at once,
-    then run after ``hold_s`` in HOLD."""
+    then run after ``hold_s`` in HOLD; ``on_run`` is called when it presses run (the simulator lets the
+    robot out of its start-up gantry then, as an operator lowers a real G1 to the floor)."""
 
     hold_s: float = 1.0
+    on_run: Callable[[], None] | None = None
     _hold_since: float | None = None
 
     def poll(self, state: RobotState, mode: int, t: float, req: OperatorRequest) -> None:
@@ -62,8 +73,10 @@ class ScriptedOperator:
         if mode == HOLD:
             if self._hold_since is None:
                 self._hold_since = t
-            if t - self._hold_since >= self.hold_s:
+            if t - self._hold_since >= self.hold_s and not req.run:
                 req.run = True
+                if self.on_run is not None:
+                    self.on_run()
 
 
 @dataclass

@@ -96,6 +96,7 @@ class StateMachine:
 
     def __post_init__(self) -> None:
         self._ramp_from = np.zeros(self.joints.num_joints)
+        self._scratch = np.zeros(self.joints.num_joints)
         self._ramp_k = 0
         self._ramp_n = max(1, round(self.cfg.ramp_s / self.control_dt))
         self._stale = 0
@@ -200,7 +201,8 @@ class StateMachine:
             self._ramp_k += 1
             a = min(1.0, self._ramp_k / self._ramp_n)
             np.multiply(self._ramp_from, 1.0 - a, out=cmd.q_target)
-            cmd.q_target += a * self.joints.default_pose
+            np.multiply(self.joints.default_pose, a, out=self._scratch)
+            cmd.q_target += self._scratch
             if self._ramp_k >= self._ramp_n:
                 self._go(HOLD, t, "ramp done")
         else:

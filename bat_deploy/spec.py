@@ -135,7 +135,7 @@ def _req(d: dict, key: str, src: str, where: str, kind: type | tuple[type, ...])
     if not isinstance(d, dict) or key not in d:
         raise ConfigError(src, f"{where}.{key}".lstrip("."), f"is missing; expected a {_kind(kind)}")
     val = d[key]
-    if not isinstance(val, kind) or isinstance(val, bool) and bool not in _tuple(kind):
+    if not isinstance(val, kind) or (isinstance(val, bool) and bool not in _tuple(kind)):
         raise ConfigError(src, f"{where}.{key}".lstrip("."), f"is {val!r}; expected a {_kind(kind)}")
     return val
 

@@ -200,9 +200,7 @@ class TaskRunner:
                     self.seg_ticks = 0
                     self.seg_start_s[self.index] = t_s
                     nxt = self.segment
-                    if nxt.frames is not None and not agile_active:
-                        self.frame = float(nxt.frames[0])
-                    elif nxt.frames is not None:
+                    if (nxt.frames is not None and not agile_active) or nxt.frames is not None:
                         self.frame = float(nxt.frames[0])
                 else:
                     self.done = True

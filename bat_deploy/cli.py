@@ -1,0 +1,152 @@
+"""``bat-deploy``: run the BAT controller on a G1 or in MuJoCo, and the tools around it.
+
+    bat-deploy --sim mujoco [--task FILE] [--bundle DIR] [--summary PATH] [--viewer] [--realtime]
+    bat-deploy --robot g1 --interface IF [--domain N] [--bundle DIR] [--task FILE]
+    bat-deploy check [BUNDLE] [--robot g1]
+    bat-deploy report RUN
+    bat-deploy bench [--json PATH]
+
+Bad input (bundle, task, MJCF) is reported as one paragraph naming the file, field and expected value,
+with exit code 2 and nothing moved.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from bat_deploy.errors import BatDeployError
+
+SUBCOMMANDS = ("check", "report", "bench")
+
+
+def _run_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="bat-deploy", description=__doc__.split("\n\n")[0],
+                                epilog="Sub-commands: check, report, bench (bat-deploy SUBCOMMAND --help).")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--sim", choices=["mujoco"], help="run against the in-process MuJoCo simulator")
+    where.add_argument("--robot", choices=["g1"], help="run on a Unitree G1 over DDS")
+    p.add_argument("--bundle", type=Path, help="deployment bundle folder (default: the holosoma pair)")
+    p.add_argument("--task", type=Path, help="task YAML (default: the embedded demo task)")
+    p.add_argument("--mode", default="schedule", help="switching decision mode: schedule, fixed_d, fixed_c")
+    p.add_argument("--summary", type=Path, help="also write the summary JSON here")
+    p.add_argument("--runs", type=Path, default=Path("runs"), help="parent folder of run folders (default: runs)")
+    p.add_argument("--no-record", action="store_true", help="do not write the MCAP record")
+    p.add_argument("--mjcf", type=Path, help="simulate this MJCF instead (same joint names, e.g. a mesh model)")
+    p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer (needs a display)")
+    p.add_argument("--realtime", action="store_true", help="pace the simulation at wall-clock speed")
+    p.add_argument("--max-s", type=float, help="hard limit on the run length (s)")
+    p.add_argument("--interface", default=None, help="robot: network interface of the G1 link (e.g. eth0; lo "
+                                                     "for the DDS simulator)")
+    p.add_argument("--domain", type=int, default=None, help="robot: DDS domain (default 0; 1 on lo)")
+    p.add_argument("--release-sport-mode", action="store_true",
+                   help="robot: release Unitree's built-in controller via motion_switcher before starting")
+    p.add_argument("--telemetry", action="store_true", help="publish telemetry over zenoh (127.0.0.1 only)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def _print_summary(summary: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    t = Table(title=f"{summary.get('task')} on {summary.get('backend')}")
+    for col in ("segment", "kind", "ok", "joint err (rad)", "figures"):
+        t.add_column(col)
+    for s in summary["segments"]:
+        figs = []
+        for key, unit in (("drift_m", "m drift"), ("speed_mps", "m/s"), ("yaw_rate_rad_s", "rad/s yaw"),
+                          ("completed", "completed")):
+            if key in s:
+                figs.append(f"{s[key]} {unit}")
+        err = s.get("joint_error_rad")
+        t.add_row(s["name"], s["kind"], "[green]yes" if s["success"] else "[red]NO",
+                  "-" if err is None else f"{err:.3f}", ", ".join(figs))
+    console.print(t)
+    console.print(f"success: {'[green]yes' if summary['success'] else '[red]NO'}[/]   falls: {summary['falls']}   "
+                  f"switches: {summary['switches']}   real-time factor: {summary['real_time_factor']}x   "
+                  f"tick p50/p99: {summary['tick_us']['p50']}/{summary['tick_us']['p99']} us   "
+                  f"stop: {summary['stop_reason']}")
+    console.print(f"run folder: {summary['run_dir']}")
+
+
+def run_main(args: argparse.Namespace) -> int:
+    """``bat-deploy --sim mujoco`` / ``--robot g1``."""
+    from bat_deploy.bundle import load_bundle
+    from bat_deploy.session import SessionOptions, run_session
+    from bat_deploy.switching import make_mode
+    from bat_deploy.tasks import load_task
+
+    bundle = load_bundle(args.bundle)
+    clip = bundle.controllers["pi_c"].clip_frames
+    task = load_task(args.task, bundle.control_dt, clip)
+    try:
+        mode = make_mode(args.mode)
+    except ValueError as exc:
+        raise BatDeployError(str(exc)) from None
+    opts = SessionOptions(run_root=args.runs, label=args.sim or args.robot, record=not args.no_record,
+                          progress=not args.quiet, summary_path=args.summary, max_s=args.max_s)
+    if args.sim:
+        from bat_deploy.runtime import ScriptedOperator
+        from sim2sim.mujoco_backend import MujocoBackend
+        from sim2sim.physics import ElasticBand
+
+        backend = MujocoBackend(args.mjcf, bundle.robot, control_dt_s=bundle.control_dt, realtime=args.realtime,
+                                viewer=args.viewer, elastic_band=ElasticBand())
+        operators = [ScriptedOperator(on_run=backend.release_elastic_band)]
+        summary = run_session(backend, bundle, task, operators, opts, mode=mode,
+                              mjcf_path=str(args.mjcf) if args.mjcf else None)
+    else:
+        from bat_deploy.robot_session import robot_backend_and_operators
+
+        backend, operators, sinks = robot_backend_and_operators(args, bundle)
+        summary = run_session(backend, bundle, task, operators, opts, mode=mode, extra_sinks=sinks)
+    _print_summary(summary)
+    return 0 if summary["success"] else 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``bat-deploy``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] in SUBCOMMANDS:
+            return _subcommand(argv[0], argv[1:])
+        args = _run_parser().parse_args(argv)
+        return run_main(args)
+    except BatDeployError as exc:
+        print(f"bat-deploy: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("bat-deploy: interrupted; the robot was damped and the record closed", file=sys.stderr)
+        return 130
+
+
+def _subcommand(name: str, argv: list[str]) -> int:
+    if name == "report":
+        from bat_deploy.report import main_report
+
+        return main_report(argv)
+    if name == "bench":
+        from bat_deploy.bench import main_bench
+
+        return main_bench(argv)
+    p = argparse.ArgumentParser(prog="bat-deploy check", description="Validate a bundle without moving anything.")
+    p.add_argument("bundle", nargs="?", type=Path, help="bundle folder (default: the holosoma pair)")
+    p.add_argument("--robot", choices=["g1"], help="also require everything to be available on the real robot")
+    a = p.parse_args(argv)
+    try:
+        from bat_deploy.check import check_main
+    except ImportError:
+        from bat_deploy.bundle import load_bundle
+
+        b = load_bundle(a.bundle)
+        print(f"bundle {b.name}: OK ({', '.join(b.controllers)})")
+        return 0
+    return check_main(str(a.bundle) if a.bundle else None, a.robot)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
