@@ -157,7 +157,7 @@ class StateMachine:
             return
         if self.mode == PASSIVE:
             return
-        w, x, y, _z = state.imu_quat_wxyz
+        _w, x, y, _z = state.imu_quat_wxyz
         up_z = 1.0 - 2.0 * (x * x + y * y)  # z component of the body z axis in the world frame
         if up_z < self._cos_tilt:
             self.trip("excessive_tilt", t, f"pelvis tilt {np.degrees(np.arccos(max(-1.0, min(1.0, up_z)))):.0f} deg")
