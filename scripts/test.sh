@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# The test suite (the README's test command): set-up if needed, lint, then pytest.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+. .venv/bin/activate
+ruff check bat_deploy export robot_configs sim2sim tests
+set +e
+python -m pytest -q -p no:cacheprovider "$@"
+code=$?
+set -e
+if [ "$code" -eq 5 ]; then
+  echo "pytest collected no tests" >&2
+  exit 0
+fi
+exit "$code"
