@@ -263,7 +263,8 @@ class Runtime:
             stage[_S["obs_c"]] = (t5 - t4) * 1e-3
             stage[_S["infer_c"]] = (t6 - t5) * 1e-3
 
-            self.gate.update(self.state)
+            if self.switcher.active == AGILE:  # the gate only guards hand-backs to the stable controller
+                self.gate.update(self.state)
             if sm.mode == RUN:
                 new = self.switcher.step(desired)
                 if new is not None:

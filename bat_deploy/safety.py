@@ -191,7 +191,8 @@ class StateMachine:
                 self.trip("non_finite_action", t)
                 cmd.set_damping(self.cfg.damp_kd, state.q)
                 return
-            np.clip(policy_target, self.joints.pos_lower, self.joints.pos_upper, out=cmd.q_target)
+            np.minimum(policy_target, self.joints.pos_upper, out=cmd.q_target)
+            np.maximum(cmd.q_target, self.joints.pos_lower, out=cmd.q_target)
             cmd.kp[:] = kp
             cmd.kd[:] = kd
             return

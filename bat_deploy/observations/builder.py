@@ -153,7 +153,8 @@ class ObservationBuilder:
                 if t.scale != 1.0:
                     t.frame *= t.scale
                 if t.clip is not None:
-                    np.clip(t.frame, -t.clip, t.clip, out=t.frame)
+                    np.minimum(t.frame, t.clip, out=t.frame)
+                    np.maximum(t.frame, -t.clip, out=t.frame)
 
     def _emit(self, fill: bool) -> None:
         for g in self.groups:

@@ -53,7 +53,8 @@ class ActionDecoder:
     def decode(self, raw: np.ndarray, action_out: np.ndarray, q_target_out: np.ndarray) -> None:
         """Clip ``raw`` into ``action_out`` (dim,) and write targets into ``q_target_out`` (num_joints,)."""
         if self.clip is not None:
-            np.clip(raw, -self.clip, self.clip, out=action_out)
+            np.minimum(raw, self.clip, out=action_out)
+            np.maximum(action_out, -self.clip, out=action_out)
         else:
             action_out[:] = raw
         np.multiply(action_out, self.scale, out=self._scaled)
