@@ -208,6 +208,10 @@ class Runtime:
             finally:
                 for s in self.sinks:
                     s.close()
+                for op in self.operators:
+                    close = getattr(op, "close", None)
+                    if close is not None:
+                        close()
 
     def _loop(self) -> None:
         be, clock, sm, rec = self.backend, self.backend.clock, self.sm, self.rec
@@ -222,7 +226,7 @@ class Runtime:
             t0 = perf()
             fresh = be.read(self.state)
             t = clock.now()
-            sm.check_state(fresh, self.state, t)
+            sm.check_state(fresh, self.state, t, "" if fresh else getattr(be, "fault", ""))
             if (self.cfg.fall_is_fault and self.state.sim.valid and self.state.sim.non_foot_contact
                     and sm.mode != PASSIVE):
                 if not self.falls or sm.mode != DAMP:

@@ -141,14 +141,16 @@ class StateMachine:
             self.reason = ""
             self._go(PASSIVE, t, "reset")
 
-    def check_state(self, fresh: bool, state: RobotState, t: float) -> None:
-        """Fault checks on the state of this tick (stale, non-finite, tilt, joint limits)."""
+    def check_state(self, fresh: bool, state: RobotState, t: float, why_stale: str = "") -> None:
+        """Fault checks on the state of this tick (stale, non-finite, tilt, joint limits). ``why_stale`` is
+        the backend's reason when ``fresh`` is False (e.g. a bad-CRC streak, mode_machine changed)."""
         if self.mode == DAMP:
             return
         if not fresh:
             self._stale += 1
             if self._stale >= self.cfg.max_stale_ticks and self.mode != PASSIVE:
-                self.trip("stale_state", t, f"no fresh lowstate for {self._stale} ticks")
+                detail = f"no usable lowstate for {self._stale} ticks" + (f" ({why_stale})" if why_stale else "")
+                self.trip("stale_state", t, detail)
             return
         self._stale = 0
         if not state.is_finite():

@@ -140,7 +140,7 @@ def plot_timeline(rows: np.ndarray, task: Task, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     run = rows[rows["mode"] == RUN]
-    fig, ax = plt.subplots(figsize=(11, 3.6), dpi=110)
+    fig, ax = plt.subplots(figsize=(11, 4.0), dpi=110)
     if run.size:
         t = run["t"] - run["t"][0]
         err = np.nanmean(np.abs(run["q"] - run["q_ref"]), axis=1)
@@ -159,7 +159,7 @@ def plot_timeline(rows: np.ndarray, task: Task, path: Path) -> None:
     ax.set_xlabel("time since RUN (s)")
     ax.set_ylabel("joint tracking error (rad)")
     ax.set_title(f"{task.name}: active controller over joint tracking error")
-    ax.legend(loc="upper right", fontsize=8, ncol=3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=8, ncol=3, frameon=False)
     ax.set_ylim(bottom=0)
     fig.tight_layout()
     fig.savefig(path)

@@ -4,7 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 . .venv/bin/activate
-ruff check bat_deploy export robot_configs sim2sim tests
+ruff check .
 set +e
 python -m pytest -q -p no:cacheprovider "$@"
 code=$?

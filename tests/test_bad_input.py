@@ -111,5 +111,5 @@ def test_unknown_term_lists_choices(tmp_path):
                                   "observation": {"groups": [{"name": "g", "terms": [{"name": "w", "fn": "gyro"}]}]}},
                                  "spec.yaml")
     ctx = ObsContext(RobotState(29), G1_29DOF)
-    with pytest.raises(ConfigError, match="unknown term function 'gyro'.*base_ang_vel"):
+    with pytest.raises(ConfigError, match=r"unknown term function 'gyro'.*base_ang_vel"):
         ObservationBuilder(spec, G1_29DOF, ctx, ControllerState(29, {}, 0.1))

@@ -73,7 +73,7 @@ def test_gate_blocks_hand_back_in_single_support(bundle):
             seen["single_support_open"] += int(rt.gate.open)
 
     # a dance stretch with steps (single support), then the task asks for pi_D right away
-    rt, run = run_task(bundle, [{"kind": "stand", "duration_s": 1.0}, {"kind": "dance", "frames": [500, 800]},
+    rt, _run = run_task(bundle, [{"kind": "stand", "duration_s": 1.0}, {"kind": "dance", "frames": [500, 800]},
                                 {"kind": "stand", "duration_s": 4}], on_tick=on_tick)
     assert seen["single_support"] > 10, "the phrase should contain single-support moments"
     assert seen["single_support_open"] / seen["single_support"] < 0.05

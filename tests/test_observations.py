@@ -34,7 +34,7 @@ def builder_for(name: str, state, outputs=None, action_dim=None):
 
 
 def test_holosoma_loco_100(known_state):
-    spec, ctx, ctl, b = builder_for("holosoma_loco", known_state)
+    _spec, ctx, ctl, b = builder_for("holosoma_loco", known_state)
     ctl.last_action[:] = np.linspace(-150, 150, 29)  # beyond the +-100 clip? no: obs shows the stored action
     ctx.command.vel[:] = (0.5, -0.1, 0.3)
     ctl.phase[:] = (0.7, -2.0)
@@ -55,7 +55,7 @@ def test_holosoma_wbt_154_uses_previous_outputs_and_torso_frame(known_state):
     ref_wxyz = np.array([0.9, 0.1, -0.2, 0.3])
     ref_wxyz /= np.linalg.norm(ref_wxyz)
     outs["ref_quat_xyzw"][0] = [ref_wxyz[1], ref_wxyz[2], ref_wxyz[3], ref_wxyz[0]]
-    _, ctx, ctl, b = builder_for("holosoma_wbt_dance", known_state, outs)
+    _, _ctx, ctl, b = builder_for("holosoma_wbt_dance", known_state, outs)
     ctl.last_action[:] = np.arange(29) * 0.1
     ctl.robot_yaw, ctl.motion_yaw = 0.25, -0.4
     obs = b.build()
@@ -131,7 +131,7 @@ def test_paper_pi_c_2154_motion_window_and_23_dof_history(known_state):
 
 
 def test_paper_pi_sw_650_newest_first_and_flags_sim_only(known_state):
-    _, ctx, ctl, b = builder_for("paper_pi_sw", known_state)
+    _, ctx, _ctl, b = builder_for("paper_pi_sw", known_state)
     assert b.sim_only_terms == ["o_bar.v"]
     g = rotmat(known_state.imu_quat_wxyz).T @ np.array([0, 0, -1.0])
     steps = []
@@ -152,7 +152,7 @@ def test_paper_pi_sw_650_newest_first_and_flags_sim_only(known_state):
 def test_build_allocates_nothing(known_state, name):
     import tracemalloc
 
-    _, ctx, ctl, b = builder_for(name, known_state, action_dim=23 if name == "paper_pi_c" else None)
+    _, ctx, _ctl, b = builder_for(name, known_state, action_dim=23 if name == "paper_pi_c" else None)
     b.reset()
     for _ in range(50):
         b.build()

@@ -108,7 +108,7 @@ def test_ramp_interpolates_from_measured_pose():
     sm.handle(OperatorRequest(start=True), st, 0.0)
     sm.command(st, st.q, G1_29DOF.kp, G1_29DOF.kd, cmd, 0.0)
     np.testing.assert_allclose(cmd.q_target, G1_29DOF.default_pose / 100, atol=1e-12)
-    for k in range(49):
+    for _k in range(49):
         sm.command(st, st.q, G1_29DOF.kp, G1_29DOF.kd, cmd, 0.0)
     np.testing.assert_allclose(cmd.q_target, G1_29DOF.default_pose / 2, atol=1e-12)
 
