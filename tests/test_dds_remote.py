@@ -59,3 +59,19 @@ def test_edges_fire_once_and_estop_wins() -> None:
         edges.update(int(keys))
         fired.append(tuple(n for n in ("start", "run", "stop", "estop") if getattr(edges, n)))
     assert fired == [(), ("start",), (), (), ("run",), (), ("estop",), (), ("stop",)]
+
+
+def test_remote_operator_feeds_the_runtime_request() -> None:
+    from bat_deploy.dds.remote import RemoteOperator
+    from bat_deploy.safety import OperatorRequest
+    from bat_deploy.state import RobotState
+
+    op, state, req = RemoteOperator(), RobotState(29), OperatorRequest()
+    seen = []
+    for keys in [0, Key.START, Key.START, Key.A, Key.SELECT, Key.L1 | Key.R1]:
+        state.remote.keys = int(keys)
+        op.poll(state, 0, 0.0, req)
+        seen.append((req.start, req.run, req.stop, req.estop))
+        req.clear()
+    assert seen == [(False,) * 4, (True, False, False, False), (False,) * 4, (False, True, False, False),
+                    (False, False, True, False), (False, False, False, True)]

@@ -27,6 +27,7 @@ Nothing is written before ``activate``; ``close`` sends damping (kp = 0, kd = ``
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import threading
 import time
@@ -210,7 +211,10 @@ class G1DdsBackend:
             self._damp.set_damping(self.damp_kd, state.q)
             self._cmd_writer.write(self._encoder.encode(self._damp, self.mode_pr, self._echo()))
             if self._cmd_writer.matched_readers():
-                self._cmd_writer.writer.wait_for_acks(100_000_000)  # 0.1 s: let the damping land
+                # Let the damping land before the writer goes away (0.1 s at most); cyclonedds 11.0.1
+                # raises AttributeError instead of returning False when this times out.
+                with contextlib.suppress(AttributeError):
+                    self._cmd_writer.writer.wait_for_acks(100_000_000)
         self._release()
 
     def _release(self) -> None:

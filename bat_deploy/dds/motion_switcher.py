@@ -11,6 +11,7 @@ This is start-up code (never per tick), so the plain IDL path is fine here.
 """
 
 import json
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -201,3 +202,46 @@ def release_builtin_controller(participant: DomainParticipant, log: Callable[[st
             return mode
     raise FaultError(f"{SERVICE}: built-in controller '{mode.name}' still active after {attempts} "
                      "ReleaseMode calls; release it with the remote (L2+R2) or Unitree's app")
+
+
+class MotionSwitcherService(threading.Thread):
+    """A simulated robot's motion_switcher service (``bat-sim``, tests): CheckMode reports ``active_name``
+    until ReleaseMode has been called ``releases_needed`` times, then an empty name.
+
+    A resent request (same id) is answered again but not re-executed. Runs on a daemon thread until
+    :meth:`stop`.
+    """
+
+    def __init__(self, participant: DomainParticipant, active_name: str = "ai", releases_needed: int = 1,
+                 poll_s: float = 0.005) -> None:
+        super().__init__(name="motion-switcher-service", daemon=True)
+        p = participant
+        self._requests = DataReader(p, Topic(p, f"rt/api/{SERVICE}/request", Request_), reader_qos(8))
+        self._responses = DataWriter(p, Topic(p, f"rt/api/{SERVICE}/response", Response_), writer_qos())
+        self.active_name = active_name
+        self.releases_left = releases_needed if active_name else 0
+        self.calls: list[int] = []
+        self._seen: set[int] = set()
+        self._poll_s = poll_s
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            for req in self._requests.take(8):
+                ident = req.header.identity
+                if ident.id not in self._seen:
+                    self._seen.add(ident.id)
+                    self.calls.append(ident.api_id)
+                    if ident.api_id == API_RELEASE_MODE:
+                        self.releases_left = max(0, self.releases_left - 1)
+                data = ""
+                if ident.api_id == API_CHECK_MODE:
+                    name = self.active_name if self.releases_left else ""
+                    data = json.dumps({"name": name, "form": "0"})
+                self._responses.write(Response_(header=ResponseHeader_(identity=ident), data=data))
+            time.sleep(self._poll_s)
+
+    def stop(self) -> None:
+        """Stop answering."""
+        self._halt.set()
+        self.join(timeout=1.0)

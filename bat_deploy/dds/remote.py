@@ -28,7 +28,8 @@ import struct
 
 import numpy as np
 
-from bat_deploy.state import RemoteState
+from bat_deploy.safety import OperatorRequest
+from bat_deploy.state import RemoteState, RobotState
 
 REMOTE_BYTES = 40
 """Size of the raw frame."""
@@ -139,3 +140,22 @@ class RemoteEdges:
         self.start = edge(START_KEYS) and not busy
         self.run = edge(RUN_KEYS) and not busy
         self.stop = edge(STOP_KEYS) and not busy
+
+
+class RemoteOperator:
+    """The wireless remote as an operator source of the runtime loop (``OperatorSource`` protocol):
+    each tick, the key mask in ``state.remote.keys`` (decoded from lowstate) is turned into rising edges
+    and OR-ed into the request: start -> ``start``, A -> ``run``, select -> ``stop``, L1+R1 -> ``estop``.
+    A stale state keeps the old mask, so no new edges appear from it."""
+
+    def __init__(self) -> None:
+        self.edges = RemoteEdges()
+
+    def poll(self, state: RobotState, mode: int, t: float, req: OperatorRequest) -> None:
+        """OR this tick's remote edges into ``req`` (fields start, run, stop, estop)."""
+        e = self.edges
+        e.update(state.remote.keys)
+        req.start |= e.start
+        req.run |= e.run
+        req.stop |= e.stop
+        req.estop |= e.estop

@@ -1,0 +1,373 @@
+"""``bat-sim``: a MuJoCo G1 that speaks the robot's own DDS topics, so ``bat-deploy --robot g1 --interface
+lo`` drives it through exactly the code path that drives the real robot.
+
+What it does, like the robot and Unitree's simulator (domain 1 on ``lo`` by default):
+
+* physics at ``--physics-hz`` (500 Hz default) with :class:`sim2sim.physics.G1Physics` (the motor
+  drivers' PD law at every physics step, the last command held);
+* publishes ``rt/lowstate`` at ``--lowstate-hz`` (500 Hz) with a valid CRC, ``mode_machine``
+  (``--mode-machine``, 5 by default as on 29-DoF units), a millisecond ``tick`` and a simulated wireless
+  remote in ``wireless_remote``;
+* applies every ``rt/lowcmd`` (per-motor mode, q, dq, kp, kd, tau) at the next physics step, as the robot
+  does only when its CRC is valid and its ``mode_machine`` matches (others are counted and ignored);
+  a disabled motor (mode 0) gets zero torque;
+* answers the motion_switcher RPC; with ``--sport-mode`` a built-in controller is active (and commands
+  are ignored) until a client releases it;
+* optional gantry (``--elastic-band``) holding the pelvis until ``A`` is first pressed (the operator lowers
+  the robot when the policy takes over), or ``b`` on the keyboard.
+
+Remote: terminal keys ``s`` start, ``a`` A, ``d`` select, ``e``/space L1+R1 (e-stop), ``b`` release band,
+arrows left stick; for unattended runs ``--remote-script "start@2,A@5"`` presses named buttons
+(see :func:`bat_deploy.dds.remote.parse_keys`; chords as ``L1+R1``) at simulated seconds for 0.2 s.
+Faults for tests: ``--fault-script "silence@8+1,badcrc@9+0.2,mode_machine@10=6"`` (stop publishing, corrupt
+CRCs, change ``mode_machine`` at simulated seconds; ``+D`` duration in s, default to the end).
+
+Timing contract: one loop on absolute wall-clock deadlines (``time.sleep``, no spinning, so the
+controller keeps the CPU); per physics step it takes the newest lowcmd (raw bytes, ~1 us when there is
+none), steps physics, and publishes when due. A late loop catches up in physics and counts the overrun.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import re
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bat_deploy.dds.codec import LowCmdDecoder, LowStateEncoder
+from bat_deploy.dds.config import DEFAULT_PORT_BASE, check_interface
+from bat_deploy.dds.motion_switcher import MotionSwitcherService
+from bat_deploy.dds.remote import ESTOP_KEYS, Key, encode_remote, parse_keys
+from bat_deploy.dds.transport import RawReader, RawWriter, close_participant, open_participant
+from bat_deploy.dds.unitree_hg import TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_
+from bat_deploy.errors import BatDeployError, ConfigError
+from bat_deploy.state import RobotCommand, RobotState
+from robot_configs import G1_29DOF, JointTable
+from sim2sim.mujoco_backend import Press
+from sim2sim.physics import ElasticBand, G1Physics
+
+PRESS_HOLD_S = 0.2
+"""How long a scripted or keyboard press is held (s): several 50 Hz control ticks."""
+
+
+def parse_remote_script(spec: str, field: str = "--remote-script") -> list[Press]:
+    """``"start@2,A@5,L1+R1@9"`` -> presses at simulated seconds (each held :data:`PRESS_HOLD_S`)."""
+    presses = []
+    for item in filter(None, (s.strip() for s in spec.split(","))):
+        name, sep, at = item.partition("@")
+        try:
+            if not sep:
+                raise ValueError("missing '@SECONDS'")
+            presses.append(Press(parse_keys(name), float(at), PRESS_HOLD_S))
+        except ValueError as exc:
+            raise ConfigError("command line", field,
+                              f"expected BUTTON@SECONDS[,...] like 'start@2,A@5', got {item!r} ({exc})") from None
+    return presses
+
+
+@dataclass(frozen=True)
+class WireFault:
+    """A scripted fault on the wire: ``kind`` in silence/badcrc/mode_machine, from ``at_s`` for
+    ``duration_s`` (inf: to the end) of simulated time; ``value`` for mode_machine."""
+
+    kind: str
+    at_s: float
+    duration_s: float = math.inf
+    value: int = 0
+
+    def active(self, t: float) -> bool:
+        """True while the fault is on at simulated time ``t``."""
+        return self.at_s <= t < self.at_s + self.duration_s
+
+
+_FAULT = re.compile(r"^(silence|badcrc|mode_machine)@([0-9.]+)(?:\+([0-9.]+))?(?:=(\d+))?$")
+
+
+def parse_fault_script(spec: str, field: str = "--fault-script") -> list[WireFault]:
+    """``"silence@8+1,badcrc@9+0.2,mode_machine@10=6"`` -> scripted wire faults."""
+    faults = []
+    for item in filter(None, (s.strip() for s in spec.split(","))):
+        m = _FAULT.match(item)
+        if m is None or (m.group(1) == "mode_machine") != (m.group(4) is not None):
+            raise ConfigError("command line", field,
+                              "expected silence@T[+D], badcrc@T[+D] or mode_machine@T[+D]=VALUE, "
+                              f"got {item!r}")
+        faults.append(WireFault(m.group(1), float(m.group(2)),
+                                float(m.group(3)) if m.group(3) else math.inf, int(m.group(4) or 0)))
+    return faults
+
+
+@dataclass
+class SimCounters:
+    """What happened on the wire, and the ground truth a test needs (printed / written at exit).
+
+    ``min_base_height_m``: lowest pelvis height seen (m, a fall shows as < ~0.5); ``final_base_pos_w``:
+    pelvis position in the world at the end (m)."""
+
+    published: int = 0
+    commands: int = 0
+    bad_crc_commands: int = 0
+    wrong_mode_machine: int = 0
+    ignored_in_sport_mode: int = 0
+    overruns: int = 0
+    min_base_height_m: float = math.inf
+    final_base_pos_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class DdsSimulator:
+    """The simulator (see the module docstring); :meth:`run` drives it on the wall clock.
+
+    Args:
+        interface, domain, port_base: Where to speak DDS.
+        table: Joint table (motor slots, effort limits). mjcf_path: MJCF (default: the project's G1).
+        physics_hz, lowstate_hz: Rates; ``physics_hz`` must be a whole multiple of ``lowstate_hz``.
+        mode_machine: Reported in lowstate; commands must echo it.
+        presses: Scripted remote presses. faults: Scripted wire faults.
+        elastic_band: Hold the pelvis in a gantry until A is first pressed.
+        sport_mode: Start with a built-in controller active (released via motion_switcher).
+        log: Where messages go.
+    """
+
+    def __init__(self, interface: str = "lo", domain: int = 1, *, table: JointTable = G1_29DOF,
+                 mjcf_path: str | Path | None = None, physics_hz: float = 500.0, lowstate_hz: float = 500.0,
+                 mode_machine: int = 5, presses: Sequence[Press] = (), faults: Sequence[WireFault] = (),
+                 elastic_band: bool = False, sport_mode: bool = False, port_base: int = DEFAULT_PORT_BASE,
+                 log=None) -> None:
+        ratio = physics_hz / lowstate_hz
+        if lowstate_hz <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError("command line", "--lowstate-hz",
+                              f"expected a rate dividing --physics-hz {physics_hz:g}, got {lowstate_hz:g}")
+        self.table = table
+        self.publish_every = round(ratio)
+        self.mode_machine = int(mode_machine)
+        self.presses = list(presses)
+        self.faults = list(faults)
+        self.counters = SimCounters()
+        self._log = log or (lambda msg: print(f"bat-sim: {msg}", file=sys.stderr, flush=True))
+        self.physics = G1Physics(mjcf_path, table, physics_dt_s=1.0 / physics_hz)
+        self._band = ElasticBand() if elastic_band else None
+        self.physics.set_elastic_band(self._band)
+        self.physics.reset()
+        self.participant = p = open_participant(check_interface(interface), domain, port_base)
+        self._state_writer = RawWriter(p, TOPIC_LOWSTATE, LowState_)
+        self._cmd_reader = RawReader(p, TOPIC_LOWCMD, LowCmd_, depth=1)
+        self._switcher = MotionSwitcherService(p, "ai" if sport_mode else "", releases_needed=1)
+        self._switcher.start()
+        self._enc = LowStateEncoder()
+        self._dec = LowCmdDecoder()
+        n = table.num_joints
+        self._slots = np.asarray(table.motor_index, dtype=np.intp)
+        self._state = RobotState(n)
+        self._cmd = RobotCommand(n)
+        self._enabled = np.zeros(n, dtype=bool)
+        self._key_presses: list[Press] = []  # from the terminal, on the wall->sim timeline
+        self._keys_sent = -1
+        self._sticks = np.zeros(4)
+        self._sticks_sent = np.full(4, np.nan)
+        self._a_seen = False
+        self._halt = False
+
+    # ------------------------------------------------------------------ operator input
+    def press(self, keys: int, hold_s: float = PRESS_HOLD_S) -> None:
+        """Press ``keys`` now (simulated time) for ``hold_s`` seconds (thread-safe enough: list append)."""
+        self._key_presses.append(Press(int(keys), self.physics.time_s, hold_s))
+
+    def on_terminal_key(self, key: str) -> None:
+        """Terminal key handler (see the module docstring)."""
+        mapping = {"s": int(Key.START), "a": int(Key.A), "d": int(Key.SELECT), "e": ESTOP_KEYS, " ": ESTOP_KEYS}
+        if key in mapping:
+            self.press(mapping[key])
+        elif key == "b":
+            self.release_band("keyboard 'b'")
+        elif key in ("up", "down", "left", "right"):
+            axis, step = {"up": (1, 0.25), "down": (1, -0.25), "left": (0, -0.25), "right": (0, 0.25)}[key]
+            self._sticks[axis] = float(np.clip(self._sticks[axis] + step, -1.0, 1.0))
+
+    def release_band(self, why: str) -> None:
+        """Let go of the gantry (no-op without one)."""
+        if self._band is not None:
+            self._band = None
+            self.physics.set_elastic_band(None)
+            self._log(f"elastic band released ({why})")
+
+    def stop(self) -> None:
+        """Ask :meth:`run` to return after the current step."""
+        self._halt = True
+
+    def _keys_at(self, t: float) -> int:
+        keys = 0
+        for p in self.presses:
+            if p.at_s <= t < p.at_s + p.hold_s:
+                keys |= p.keys
+        for p in self._key_presses:
+            if p.at_s <= t < p.at_s + p.hold_s:
+                keys |= p.keys
+        return keys
+
+    # ------------------------------------------------------------------ one physics step
+    def _apply_newest_command(self) -> None:
+        samples = self._cmd_reader.take()
+        if not samples:
+            return
+        c, dec = self.counters, self._dec
+        c.commands += 1
+        if not dec.decode(samples[-1]):
+            c.bad_crc_commands += 1
+            if c.bad_crc_commands == 1:
+                self._log("ignoring lowcmd with a bad CRC (as the robot does)")
+            return
+        if dec.mode_machine != self.mode_machine:
+            c.wrong_mode_machine += 1
+            if c.wrong_mode_machine == 1:
+                self._log(f"ignoring lowcmd with mode_machine={dec.mode_machine} (robot reports "
+                          f"{self.mode_machine}; commands must echo it)")
+            return
+        if self._switcher.releases_left:
+            c.ignored_in_sport_mode += 1
+            return
+        cmd, s = self._cmd, self._slots
+        np.equal(dec.mode[s], 1, out=self._enabled)
+        cmd.enable = bool(self._enabled.any())
+        np.multiply(dec.kp[s], self._enabled, out=cmd.kp)  # disabled motor: zero torque
+        np.multiply(dec.kd[s], self._enabled, out=cmd.kd)
+        np.multiply(dec.tau[s], self._enabled, out=cmd.tau_ff)
+        np.copyto(cmd.q_target, dec.q[s])
+        np.copyto(cmd.dq_target, dec.dq[s])
+        self.physics.apply_command(cmd)
+
+    def _publish(self, t: float) -> None:
+        mode_machine, corrupt = self.mode_machine, False
+        for f in self.faults:
+            if f.active(t):
+                if f.kind == "silence":
+                    return
+                corrupt |= f.kind == "badcrc"
+                if f.kind == "mode_machine":
+                    mode_machine = f.value
+        st, enc, s = self._state, self._enc, self._slots
+        self.physics.fill_state(st)
+        enc.q[s], enc.dq[s], enc.tau_est[s] = st.q, st.dq, st.tau_est
+        enc.quat_wxyz[:], enc.gyro[:], enc.acc[:] = st.imu_quat_wxyz, st.gyro, st.acc
+        w, x, y, z = st.imu_quat_wxyz
+        enc.rpy[:] = (math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+                      math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))),
+                      math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+        keys = self._keys_at(t)
+        if keys != self._keys_sent or not np.array_equal(self._sticks, self._sticks_sent):
+            encode_remote(keys, self._sticks, enc.remote)
+            if keys & Key.A and not self._a_seen:
+                self._a_seen = True
+                self.release_band("A pressed: the policy takes over")
+            self._keys_sent = keys
+            self._sticks_sent[:] = self._sticks
+        wire = enc.encode(round(t * 1000.0), mode_machine)
+        if corrupt:
+            wire[-1] ^= 0xFF
+        self._state_writer.write(wire)
+        if corrupt:
+            wire[-1] ^= 0xFF
+        self.counters.published += 1
+
+    def step(self) -> None:
+        """One physics step: newest command in, physics, lowstate out when due."""
+        self._apply_newest_command()
+        self.physics.step(1)
+        c = self.counters
+        c.min_base_height_m = min(c.min_base_height_m, self.physics.base_height_m)
+        if self.physics.ticks % self.publish_every == 0:
+            self._publish(self.physics.time_s)
+
+    # ------------------------------------------------------------------ run
+    def run(self, duration_s: float = 0.0) -> SimCounters:
+        """Run paced by the wall clock until ``duration_s`` of simulated time (0: until :meth:`stop`)."""
+        dt = self.physics.dt
+        t0 = time.perf_counter()
+        self._publish(0.0)
+        while not self._halt and (duration_s <= 0 or self.physics.time_s < duration_s):
+            self.step()
+            deadline = t0 + self.physics.ticks * dt
+            delay = deadline - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -0.1:  # far behind (suspended, overloaded): re-anchor instead of racing
+                self.counters.overruns += 1
+                t0 = time.perf_counter() - self.physics.ticks * dt
+        self.physics.fill_state(self._state)
+        self.counters.final_base_pos_w = tuple(float(v) for v in self._state.sim.base_pos_w)
+        return self.counters
+
+    def close(self) -> None:
+        """Stop the RPC service and leave the domain."""
+        self._switcher.stop()
+        close_participant(self.participant)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``bat-sim`` command line."""
+    ap = argparse.ArgumentParser(prog="bat-sim", description="MuJoCo G1 speaking the G1's DDS topics.")
+    ap.add_argument("--interface", default="lo", help="NIC to speak DDS on (default lo, multicast off)")
+    ap.add_argument("--domain", type=int, default=1, help="DDS domain (default 1, like Unitree's simulator)")
+    ap.add_argument("--mjcf", default=None, help="MJCF of the G1 (default: the project's model)")
+    ap.add_argument("--physics-hz", type=float, default=500.0, help="physics rate (Hz, >= 200)")
+    ap.add_argument("--lowstate-hz", type=float, default=500.0, help="rt/lowstate rate (Hz)")
+    ap.add_argument("--mode-machine", type=int, default=5, help="mode_machine the robot reports")
+    ap.add_argument("--remote-script", default="", help='scripted remote presses, e.g. "start@2,A@5"')
+    ap.add_argument("--fault-script", default="", help='wire faults, e.g. "silence@8+1,mode_machine@10=6"')
+    ap.add_argument("--elastic-band", action="store_true", help="hold the pelvis in a gantry until A")
+    ap.add_argument("--sport-mode", action="store_true",
+                    help="start with a built-in controller active (release it with --release-sport-mode)")
+    ap.add_argument("--duration", type=float, default=0.0, help="simulated seconds to run (0: forever)")
+    ap.add_argument("--summary-json", default=None, help="write counters and ground truth here at exit")
+    ap.add_argument("--port-base", type=int, default=DEFAULT_PORT_BASE, help=argparse.SUPPRESS)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``bat-sim``. Exit codes: 0 ok, 2 bad configuration."""
+    args = build_parser().parse_args(argv)
+    try:
+        if args.physics_hz < 200:
+            raise ConfigError("command line", "--physics-hz", f"expected >= 200 Hz, got {args.physics_hz:g}")
+        sim = DdsSimulator(args.interface, args.domain, mjcf_path=args.mjcf, physics_hz=args.physics_hz,
+                           lowstate_hz=args.lowstate_hz, mode_machine=args.mode_machine,
+                           presses=parse_remote_script(args.remote_script),
+                           faults=parse_fault_script(args.fault_script), elastic_band=args.elastic_band,
+                           sport_mode=args.sport_mode, port_base=args.port_base)
+    except BatDeployError as err:
+        print(f"bat-sim: {err}", file=sys.stderr)
+        return err.exit_code
+    from bat_deploy.operator_input import TerminalKeys
+
+    keys = TerminalKeys(sim.on_terminal_key)
+    has_keys = keys.start()
+    signal.signal(signal.SIGTERM, lambda *_: sim.stop())
+    sim._log(f"G1 on {args.interface} domain {args.domain}: physics {args.physics_hz:g} Hz, lowstate "
+             f"{args.lowstate_hz:g} Hz, mode_machine {args.mode_machine}"
+             + ("; keys: s start, a A, d select, e/space e-stop, b band, arrows stick" if has_keys else ""))
+    try:
+        c = sim.run(args.duration)
+    except KeyboardInterrupt:
+        c = sim.counters
+    finally:
+        keys.close()
+        sim.close()
+    sim._log(f"done: {c.published} lowstate published, {c.commands} lowcmd received ({c.bad_crc_commands} "
+             f"bad CRC, {c.wrong_mode_machine} wrong mode_machine, {c.ignored_in_sport_mode} in sport mode), "
+             f"{c.overruns} overruns; pelvis at ({c.final_base_pos_w[0]:.2f}, {c.final_base_pos_w[1]:.2f}, "
+             f"{c.final_base_pos_w[2]:.2f}) m, lowest {c.min_base_height_m:.2f} m")
+    if args.summary_json:
+        Path(args.summary_json).write_text(json.dumps(dataclasses.asdict(c)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

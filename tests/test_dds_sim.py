@@ -1,0 +1,194 @@
+"""bat-sim: the MuJoCo G1 that speaks the G1's DDS topics, and the runtime driving it over loopback DDS
+exactly as it drives the robot (G1DdsBackend + the simulated wireless remote)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from bat_deploy.dds.codec import LowCmdEncoder, LowStateDecoder
+from bat_deploy.dds.g1_backend import G1DdsBackend
+from bat_deploy.dds.remote import Key, RemoteOperator
+from bat_deploy.dds.transport import RawReader, RawWriter, close_participant, open_participant
+from bat_deploy.dds.unitree_hg import TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_
+from bat_deploy.errors import ConfigError
+from bat_deploy.state import RobotCommand, RobotState
+from robot_configs import G1_29DOF
+from sim2sim.dds_sim import DdsSimulator, main, parse_fault_script, parse_remote_script
+
+PORT_BASE = 20000 + 50 * (os.getpid() % 600)
+ROOT = Path(__file__).resolve().parents[1]
+N = G1_29DOF.num_joints
+
+
+def test_remote_script_parses_and_names_bad_items() -> None:
+    presses = parse_remote_script("start@2, A@5.5,L1+R1@9")
+    assert [(p.keys, p.at_s) for p in presses] == [(int(Key.START), 2.0), (int(Key.A), 5.5),
+                                                   (int(Key.L1 | Key.R1), 9.0)]
+    with pytest.raises(ConfigError, match=r"--remote-script.*'start2'"):
+        parse_remote_script("start2")
+    with pytest.raises(ConfigError, match=r"--remote-script.*unknown remote button 'Z'"):
+        parse_remote_script("Z@1")
+
+
+def test_fault_script_parses_and_names_bad_items() -> None:
+    f = parse_fault_script("silence@8+1,badcrc@9,mode_machine@10=6")
+    assert [(x.kind, x.at_s, x.duration_s, x.value) for x in f] == [
+        ("silence", 8.0, 1.0, 0), ("badcrc", 9.0, float("inf"), 0), ("mode_machine", 10.0, float("inf"), 6)]
+    assert f[0].active(8.5) and not f[0].active(9.0)
+    with pytest.raises(ConfigError, match="--fault-script"):
+        parse_fault_script("mode_machine@3")
+
+
+def test_cli_rejects_bad_rates(capsys) -> None:
+    assert main(["--physics-hz", "100"]) == 2
+    assert "--physics-hz" in capsys.readouterr().err
+
+
+class SimThread:
+    """A DdsSimulator running on a thread of this process (domain ``domain``)."""
+
+    def __init__(self, domain: int, duration_s: float, **kw) -> None:
+        self.sim = DdsSimulator("lo", domain, port_base=PORT_BASE, log=lambda msg: None, **kw)
+        self.thread = threading.Thread(target=self.sim.run, args=(duration_s,), daemon=True)
+        self.thread.start()
+
+    def join(self) -> None:
+        self.thread.join(timeout=30)
+        self.sim.close()
+
+
+def test_publishes_lowstate_with_valid_crc_remote_and_ms_tick() -> None:
+    p = open_participant("lo", 21, PORT_BASE)
+    reader = RawReader(p, TOPIC_LOWSTATE, LowState_, depth=256)
+    sim = SimThread(21, 1.5, presses=parse_remote_script("start@0.5"), mode_machine=6)
+    dec, state = LowStateDecoder(G1_29DOF.motor_index), RobotState(N)
+    got, bad, keys = 0, 0, set()
+    running = True
+    while running:
+        running = sim.thread.is_alive()
+        time.sleep(0.05)
+        for raw in reader.take():
+            got += 1
+            if not (dec.load(raw) and dec.crc_ok()):
+                bad += 1
+                continue
+            dec.decode_into(state)
+            keys.add(state.remote.keys)
+    sim.join()
+    close_participant(p)
+    assert sim.sim.counters.published == round(1.5 * 500) + 1  # 500 Hz of simulated time, plus t = 0
+    assert bad == 0 and got >= 0.9 * sim.sim.counters.published
+    assert keys == {0, int(Key.START)} and state.mode_machine == 6
+    assert state.tick == 1500  # milliseconds of simulated time
+    assert state.is_finite() and state.imu_quat_wxyz[0] != 0.0
+
+
+def test_applies_commands_like_the_robot_and_ignores_bad_ones() -> None:
+    sim = SimThread(22, 4.0, elastic_band=True)
+    be = G1DdsBackend("lo", 22, G1_29DOF, port_base=PORT_BASE, log=lambda msg: None)
+    be.connect()
+    state = RobotState(N)
+    try:
+        be.activate()
+        cmd = RobotCommand(N)
+        cmd.enable = True
+        cmd.q_target[:], cmd.kp[:], cmd.kd[:] = G1_29DOF.default_pose, G1_29DOF.kp * 4, G1_29DOF.kd * 2
+        elbow = G1_29DOF.index("left_elbow_joint")
+        cmd.q_target[elbow] = 1.2
+        # Commands the robot must ignore: a wrong mode_machine and a bad CRC (sent alongside).
+        rogue = RawWriter(be._participant, TOPIC_LOWCMD, LowCmd_)
+        wrong = RobotCommand(N)
+        wrong.enable, wrong.kp[:], wrong.q_target[elbow] = True, 50.0, -1.0
+        enc = LowCmdEncoder(G1_29DOF.motor_index)
+        for _ in range(3):
+            rogue.write(enc.encode(wrong, 0, 9))
+            time.sleep(0.05)
+        bad = bytearray(enc.encode(wrong, 0, 5))
+        bad[-1] ^= 1
+        rogue.write(bad)
+        time.sleep(0.1)
+        rogue.close()
+        t_end = time.perf_counter() + 1.5
+        while time.perf_counter() < t_end:
+            assert be.read(state), be.fault
+            be.write(cmd)
+            time.sleep(0.02)
+    finally:
+        be.close()
+        sim.join()
+    c = sim.sim.counters
+    assert c.wrong_mode_machine >= 1 and c.bad_crc_commands >= 1
+    assert abs(state.q[elbow] - 1.2) < 0.15, f"elbow at {state.q[elbow]:.2f} rad for a 1.2 rad target"
+
+
+# ---------------------------------------------------------------------------------------- end to end
+@pytest.fixture(scope="module")
+def bundle():
+    from bat_deploy.bundle import load_bundle
+
+    return load_bundle()
+
+
+def run_over_dds(bundle, tmp_path: Path, domain: int, segments: list, remote: str, faults: str = "",
+                 max_s: float = 20.0):
+    """bat-sim in its own process + the runtime on G1DdsBackend, started by the simulated remote."""
+    from bat_deploy.runtime import RunConfig, Runtime
+    from bat_deploy.switching import make_mode
+    from bat_deploy.tasks import parse_task
+    from bat_deploy.trace import TraceSink
+
+    summary = tmp_path / f"sim{domain}.json"
+    sim = subprocess.Popen([sys.executable, "-m", "sim2sim.dds_sim", "--domain", str(domain), "--port-base",
+                            str(PORT_BASE), "--elastic-band", "--remote-script", remote, "--fault-script", faults,
+                            "--duration", str(max_s + 10), "--summary-json", str(summary)], cwd=ROOT)
+    try:
+        task = parse_task({"name": "dds-e2e", "segments": segments}, "<test>", bundle.control_dt)
+        be = G1DdsBackend("lo", domain, bundle.robot, port_base=PORT_BASE, connect_timeout_s=15.0,
+                          log=lambda msg: None)
+        trace = TraceSink(N, int(max_s / bundle.control_dt) + 100)
+        rt = Runtime(be, bundle, task, mode=make_mode("schedule"), operators=[RemoteOperator()], sinks=[trace],
+                     config=RunConfig(max_s=max_s))
+        rt.run()
+    finally:
+        sim.terminate()
+        sim.wait(timeout=20)
+    return rt, be, trace.rows[:trace.n], json.loads(summary.read_text())
+
+
+def test_runtime_drives_bat_sim_through_ramp_hold_run(bundle, tmp_path) -> None:
+    rt, _, rows, sim = run_over_dds(bundle, tmp_path, 23, [{"kind": "stand", "duration_s": 1.5},
+                                                          {"kind": "walk", "duration_s": 3.0, "vx": 0.4}],
+                                     remote="start@1,A@4.5")
+    assert [(a, b, why) for _, a, b, why in rt.sm.transitions] == [
+        ("PASSIVE", "RAMP", "start"), ("RAMP", "HOLD", "ramp done"), ("HOLD", "RUN", "run")]
+    assert rt.stop_reason == "task complete"
+    assert sim["bad_crc_commands"] == 0 and sim["wrong_mode_machine"] == 0 and sim["commands"] > 200
+    assert sim["min_base_height_m"] > 0.6, "the robot fell"
+    assert sim["final_base_pos_w"][0] > 0.5, f"walked to x = {sim['final_base_pos_w'][0]:.2f} m"
+    assert set(rows["segment"][rows["mode"] == 3]) == {0, 1}
+
+
+@pytest.mark.parametrize(("fault", "why"), [
+    ("silence@2.5", "old"),
+    ("badcrc@2.5", "failed their CRC"),
+    ("mode_machine@2.5=6", "mode_machine changed from 5 to 6"),
+])
+def test_wire_faults_damp_within_the_watchdog_bound(bundle, tmp_path, fault, why) -> None:
+    rt, be, rows, _ = run_over_dds(bundle, tmp_path, 24, [{"kind": "stand", "duration_s": 30}],
+                                   remote="start@0.5", faults=fault, max_s=8.0)
+    assert rt.stop_reason.startswith("DAMP"), rt.stop_reason
+    assert why in be.fault
+    damp_t = next(t for t, _, b, _ in rt.sm.transitions if b == "DAMP")
+    ticks = rows["robot_tick"]  # simulated ms of the sample read that tick (unchanged when stale)
+    last_good = rows["t"][ticks == ticks[ticks < 2500].max()].min()  # when the last good sample came in
+    assert damp_t > last_good
+    bound = be.max_age_s + rt.cfg.safety.max_stale_ticks * bundle.control_dt + 2 * bundle.control_dt
+    assert damp_t - last_good <= bound, f"damped {damp_t - last_good:.3f} s after the fault (bound {bound})"
