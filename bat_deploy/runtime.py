@@ -18,6 +18,7 @@ Nothing in 1-6 allocates, blocks on the network or waits on a sink. Every stage 
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -196,6 +197,8 @@ class Runtime:
             self.ctx.update()
             self._prime()
             be.activate()
+            gc.collect()
+            gc.freeze()  # start-up objects leave the collector's view: no gen-2 pauses in the loop
             self._loop()
         except KeyboardInterrupt:
             self.stop_reason = "interrupted (Ctrl-C)"
