@@ -18,11 +18,22 @@ from __future__ import annotations
 import collections
 import logging
 import threading
+import time
 from typing import Any
 
 import numpy as np
 
 _log = logging.getLogger(__name__)
+
+
+def yield_gil() -> None:
+    """Let a thread waiting for the GIL (the loop, waking for its deadline) run now.
+
+    A drain thread doing pure-Python work otherwise keeps the GIL until CPython's switch interval (5 ms)
+    forces a hand-over, which shows up as wake-up lateness in the loop; drain hooks call this between
+    chunks of work (measured on the dev VM: loop lateness p50 ~2 ms -> ~0.4 ms under a busy encoder).
+    """
+    time.sleep(0)
 
 
 class TickRing:
@@ -39,13 +50,26 @@ class TickRing:
         self.dtype = np.dtype(dtype)
         self.capacity = capacity
         self._slots = np.zeros(capacity, dtype=self.dtype)
+        self.rows = self._slots.view(np.uint8).reshape(capacity, self.dtype.itemsize)
+        """The slots as raw bytes, shape (capacity, itemsize): a row copy is ~1 us, a structured one ~10."""
         self.written = 0
         """Number of records pushed so far (the next record's index); only the producer writes it."""
+        self._src: np.ndarray | None = None
+        self._src_row = self.rows[0]
 
     def push(self, record: np.ndarray) -> None:
-        """Copy one record (0-d structured array) into the next slot. Producer thread only."""
+        """Copy one record (0-d structured array, the loop's own, reused every tick) into the next slot.
+        Producer thread only. The record's byte view is built once per record object."""
+        if record is not self._src:
+            if record.dtype != self.dtype:
+                raise ValueError(f"tick record dtype does not match the sink's ring ({record.dtype} vs "
+                                 f"{self.dtype}); construct the sink with the loop's num_joints")
+            self._src_row = np.ascontiguousarray(record).reshape(1).view(np.uint8)
+            if not np.shares_memory(self._src_row, record):
+                raise ValueError("the tick record must be a contiguous array the loop fills in place")
+            self._src = record
         i = self.written
-        self._slots[i % self.capacity] = record
+        self.rows[i % self.capacity] = self._src_row
         self.written = i + 1
 
 
@@ -62,6 +86,7 @@ class RingReader:
         self.next_index = 0
         self.dropped = 0
         self._out = np.zeros(ring.capacity, dtype=ring.dtype)
+        self._out_rows = self._out.view(np.uint8).reshape(ring.capacity, ring.dtype.itemsize)
 
     def read(self) -> np.ndarray:
         """Copy out every record written since the last call, oldest first.
@@ -80,9 +105,9 @@ class RingReader:
             return self._out[:0]
         s0 = start % cap
         first = min(k, cap - s0)
-        self._out[:first] = ring._slots[s0:s0 + first]
+        self._out_rows[:first] = ring.rows[s0:s0 + first]
         if first < k:
-            self._out[first:k] = ring._slots[:k - first]
+            self._out_rows[first:k] = ring.rows[:k - first]
         # Seqlock check: slots of records <= written_now - cap may have been (partly) overwritten.
         valid_from = ring.written - cap + 1
         skip = max(0, valid_from - start)
@@ -104,10 +129,13 @@ class RingSink:
         capacity: Ring slots (records buffered while the drain thread is busy).
         name: Thread name (shows in ``py-spy``/``top -H``).
         max_events: Pending events kept; beyond that the oldest are dropped (counted in ``events_dropped``).
+        lossless: When the ring is full, ``on_tick`` waits for the drain thread instead of dropping. Only
+            for lockstep simulation running faster than real time, where a wait costs nothing but wall time;
+            never on the robot.
     """
 
     def __init__(self, dtype: np.dtype, period_s: float, capacity: int = 256, name: str = "sink",
-                 max_events: int = 1024) -> None:
+                 max_events: int = 1024, lossless: bool = False) -> None:
         self.ring = TickRing(dtype, capacity)
         self._reader = RingReader(self.ring)
         self._events: collections.deque[dict[str, Any]] = collections.deque(maxlen=max_events)
@@ -115,6 +143,8 @@ class RingSink:
         self._events_taken = 0
         self._meta: dict[str, Any] | None = None
         self._period_s = period_s
+        self._lossless = lossless
+        self._wake = threading.Event()
         self._stop = threading.Event()
         self._closed = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
@@ -131,7 +161,12 @@ class RingSink:
             self._thread.start()
 
     def on_tick(self, record: np.ndarray) -> None:
-        """Copy ``record`` into the ring; never blocks."""
+        """Copy ``record`` into the ring; never blocks (unless ``lossless`` and the ring is full)."""
+        if self._lossless:
+            while (self.ring.written - self._reader.next_index >= self.ring.capacity - 1
+                   and self._thread.is_alive()):
+                self._wake.set()
+                time.sleep(0.0005)
         self.ring.push(record)
 
     def on_event(self, event: dict[str, Any]) -> None:
@@ -145,6 +180,7 @@ class RingSink:
             return
         self._closed = True
         self._stop.set()
+        self._wake.set()
         if self._thread_started:
             self._thread.join()
         elif self.error is None:
@@ -170,6 +206,7 @@ class RingSink:
         batch = self._reader.read()
         if len(batch):
             self.handle_ticks(batch)
+            yield_gil()
         while self._events:
             event = self._events.popleft()
             self._events_taken += 1
@@ -178,7 +215,9 @@ class RingSink:
 
     def _run(self) -> None:
         try:
-            while not self._stop.wait(self._period_s):
+            while not self._stop.is_set():
+                self._wake.wait(self._period_s)
+                self._wake.clear()
                 self._drain()
             self._drain()
         except Exception as e:  # recorded and logged; the loop keeps running without this sink

@@ -74,8 +74,8 @@ def test_concurrent_reader_never_sees_a_torn_record() -> None:
 
 
 class _Collect(RingSink):
-    def __init__(self) -> None:
-        super().__init__(tick_dtype(29), period_s=0.005, capacity=64, name="collect")
+    def __init__(self, lossless: bool = False) -> None:
+        super().__init__(tick_dtype(29), period_s=0.005, capacity=64, name="collect", lossless=lossless)
         self.ticks: list[int] = []
         self.events: list[str] = []
         self.started: dict | None = None
@@ -122,3 +122,20 @@ def test_a_failing_sink_stops_itself_but_never_the_loop() -> None:
     assert isinstance(sink.error, OSError) and "disk full" in str(sink.error)
     sink.close()
     assert sink.closed
+
+
+class _Slow(_Collect):
+    def handle_ticks(self, batch):
+        time.sleep(0.002)
+        super().handle_ticks(batch)
+
+
+def test_lossless_sink_waits_instead_of_dropping() -> None:
+    lossy, lossless = _Slow(), _Slow(lossless=True)
+    for sink in (lossy, lossless):
+        sink.on_start({})
+        for i in range(2000):  # far faster than the drain thread keeps up with a 64-slot ring
+            sink.on_tick(_record(i))
+        sink.close()
+    assert lossless.ticks == list(range(2000)) and lossless.ticks_dropped == 0
+    assert lossy.ticks_dropped > 0 and len(lossy.ticks) + lossy.ticks_dropped == 2000

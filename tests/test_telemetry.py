@@ -160,8 +160,10 @@ def test_enabled_commands_reach_poll(make_link, client) -> None:
     client.send_command("start")
     client.send_command("cmd_vel", [0.4, -0.1, 0.2])
     client.send_command("task", "dance_a")
+    assert wait_until(lambda: link.commands.accepted == 3)
+    time.sleep(0.02)  # the per-key rate limit (100 Hz) would drop a second cmd_vel this soon
     client.send_command("cmd_vel", "not a velocity")
-    assert wait_until(lambda: link.commands.accepted == 3 and link.commands.refused == 1)
+    assert wait_until(lambda: link.commands.refused == 1)
     req = inputs.poll()
     assert req.start and not req.run and req.task == "dance_a"
     np.testing.assert_allclose(req.cmd_vel, [0.4, -0.1, 0.2])
@@ -191,19 +193,24 @@ def test_command_flood_leaves_poll_flat(make_link, client, capsys) -> None:
                 inputs.poll()
                 during.append(time.perf_counter() - t)
         send_s = time.perf_counter() - start
-        assert wait_until(lambda: link.commands.accepted == n, timeout_s=10.0)
+        time.sleep(0.05)
+        accepted = link.commands.accepted
+        # zenoh drops what exceeds 100 Hz per command key before Python sees it
+        assert 0 < accepted <= 100 * send_s + 10
         req = inputs.poll()
-        assert req.cmd_vel[0] == pytest.approx((n - 1) * 1e-4)  # the newest value wins
+        assert 0 <= req.cmd_vel[0] <= (n - 1) * 1e-4 and req.cmd_vel[1] == 0.0
         assert not (req.start or req.run or req.stop or req.reset or req.estop)
-        sender.send_command("estop")  # and an e-stop right after the flood still lands
-        assert wait_until(lambda: link.commands.accepted == n + 1)
-        assert inputs.poll().estop
+        sender.send_command("cmd_vel", [0.7, 0.0, 0.1])  # after the burst, a fresh command passes
+        sender.send_command("estop")  # and so does an e-stop
+        assert wait_until(lambda: link.commands.accepted == accepted + 2)
+        req = inputs.poll()
+        assert req.estop and req.cmd_vel.tolist() == pytest.approx([0.7, 0.0, 0.1])
     finally:
         sender.close()
     q, d = np.percentile(quiet * 1e6, [50, 99]), np.percentile(np.array(during) * 1e6, [50, 99])
     with capsys.disabled():
-        print(f"\n[flood] {n} cmd_vel in {send_s:.2f} s; poll() p50/p99 quiet {q[0]:.1f}/{q[1]:.1f} us, "
-              f"during flood {d[0]:.1f}/{d[1]:.1f} us")
+        print(f"\n[flood] {n} cmd_vel in {send_s:.2f} s, {accepted} reached Python; poll() p50/p99 quiet "
+              f"{q[0]:.1f}/{q[1]:.1f} us, during flood {d[0]:.1f}/{d[1]:.1f} us")
 
 
 def _dict_file(tmp_path: Path) -> Path:
@@ -296,6 +303,9 @@ def test_default_session_is_loopback_only_and_quiet() -> None:
     assert zcfg.get_json("scouting/gossip/enabled") == "false"
     assert zcfg.get_json("adminspace/enabled") == "false"
     assert not info.networked
+    limits = json.loads(zcfg.get_json("downsampling"))[0]
+    assert limits["flows"] == ["ingress"] and {r["key_expr"] for r in limits["rules"]} >= {"bat/g1/cmd/estop",
+                                                                                          "bat/g1/cmd/cmd_vel"}
 
 
 def test_busy_port_is_a_clear_error(make_link, endpoint) -> None:

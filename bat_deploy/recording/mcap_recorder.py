@@ -29,7 +29,7 @@ from bat_deploy.recording.channels import (
     channel_schema,
     encode_batch,
 )
-from bat_deploy.sinks import RingSink
+from bat_deploy.sinks import RingSink, yield_gil
 from bat_deploy.telemetry.codec import dtype_to_json, to_json
 from bat_deploy.tick_record import tick_dtype
 
@@ -50,11 +50,13 @@ class McapRecorder(RingSink):
         flush_period_s: Chunk close + flush period (s): the most a SIGKILL loses, plus ``period_s``.
         fsync_period_s: ``os.fsync`` period (s); None = never (the OS writes back on its own).
         capacity: Ring slots (records buffered while the drain thread writes).
+        lossless: Wait instead of dropping when the ring is full: for lockstep simulation faster than
+            real time (the recorder encodes ~3000 ticks/s on the dev VM); never on the robot.
     """
 
     def __init__(self, path: str | Path, num_joints: int, period_s: float = 0.1, flush_period_s: float = 0.5,
-                 fsync_period_s: float | None = 2.0, capacity: int = 512) -> None:
-        super().__init__(tick_dtype(num_joints), period_s, capacity, name="mcap-recorder")
+                 fsync_period_s: float | None = 2.0, capacity: int = 512, lossless: bool = False) -> None:
+        super().__init__(tick_dtype(num_joints), period_s, capacity, name="mcap-recorder", lossless=lossless)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "xb")  # noqa: SIM115 - owned until handle_close
@@ -102,6 +104,7 @@ class McapRecorder(RingSink):
         for ch, ch_id in zip(TICK_CHANNELS, self._tick_ids, strict=True):
             for msg, ns, seq in zip(encode_batch(batch, ch), log_ns, ticks, strict=True):
                 w.add_message(ch_id, log_time=ns, data=msg, publish_time=ns, sequence=seq & 0xFFFFFFFF)
+            yield_gil()
         self.messages_written += len(batch) * len(TICK_CHANNELS)
 
     def handle_event(self, event: dict[str, Any]) -> None:
@@ -115,7 +118,8 @@ class McapRecorder(RingSink):
         now = time.monotonic()
         if now >= self._next_flush:
             self._next_flush = now + self._flush_period_s
-            self._writer.flush()
+            self._writer.flush()  # compresses and writes the chunk: GIL mostly released
+            yield_gil()
             if self._fsync_period_s is not None and now >= self._next_fsync:
                 self._next_fsync = now + self._fsync_period_s
                 os.fsync(self._file.fileno())

@@ -13,6 +13,9 @@ example) that listens on the address of one explicitly chosen interface. The fil
   (``transport.auth.usrpwd.dictionary_file``, or TLS endpoints with ``transport.link.tls.enable_mtls``);
 * with commands enabled on an authenticated session, unless the file brings its own ``access_control``,
   an ACL is inserted that denies everything except telemetry reads and ``put`` on ``bat/<robot>/cmd/*``.
+
+Every robot-side session also gets ingress downsampling on each command key (``max_command_rate_hz``), so
+a command flood is dropped inside zenoh, before it can compete with the loop for the GIL.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from typing import Any
 import zenoh
 
 from bat_deploy.errors import ConfigError
-from bat_deploy.telemetry.keys import RobotKeys
+from bat_deploy.telemetry.keys import COMMANDS, RobotKeys
 
 LOOPBACK_ENDPOINT = "tcp/127.0.0.1:7450"
 """Default listen endpoint of the runtime and default connect endpoint of ``bat-monitor``."""
@@ -48,6 +51,8 @@ class TelemetryConfig:
         estop_always: Accept the e-stop command even when ``commands_enabled`` is False (an e-stop can
             only stop the robot); on an authenticated link it still needs authentication.
         cmd_vel_timeout_s: A zenoh velocity command older than this (s) reads as zero.
+        max_command_rate_hz: Per command key, zenoh drops incoming messages faster than this before they
+            reach Python (a flood costs the loop nothing; the first of a burst, e.g. an e-stop, passes).
     """
 
     robot: str = "g1"
@@ -58,6 +63,7 @@ class TelemetryConfig:
     commands_enabled: bool = False
     estop_always: bool = True
     cmd_vel_timeout_s: float = 0.5
+    max_command_rate_hz: float = 100.0
 
     def __post_init__(self) -> None:
         src = self.zenoh_config or "telemetry config"
@@ -70,6 +76,8 @@ class TelemetryConfig:
                               f"expected an integer >= 1, got {self.tick_decimation!r}")
         if not self.publish_period_s > 0:
             raise ConfigError(src, "publish_period_s", f"expected > 0 s, got {self.publish_period_s!r}")
+        if not self.max_command_rate_hz > 0:
+            raise ConfigError(src, "max_command_rate_hz", f"expected > 0 Hz, got {self.max_command_rate_hz!r}")
         if not self.cmd_vel_timeout_s > 0:
             raise ConfigError(src, "cmd_vel_timeout_s", f"expected > 0 s, got {self.cmd_vel_timeout_s!r}")
         if self.zenoh_config is None and not is_loopback_endpoint(self.endpoint):
@@ -129,6 +137,14 @@ def command_acl(keys: RobotKeys) -> dict[str, Any]:
     }
 
 
+def _limit_command_rate(cfg: zenoh.Config, tc: TelemetryConfig) -> None:
+    """Append ingress downsampling rules, one per command key, at ``tc.max_command_rate_hz``."""
+    existing = _json(cfg, "downsampling") or []
+    rules = [{"key_expr": tc.keys.command(name), "freq": tc.max_command_rate_hz} for name in COMMANDS]
+    ours = {"id": "bat_command_rate", "flows": ["ingress"], "messages": ["put"], "rules": rules}
+    cfg.insert_json5("downsampling", json.dumps([*existing, ours]))
+
+
 def _load(path: Path) -> zenoh.Config:
     if not path.is_file():
         raise ConfigError(path, "", "zenoh config file not found")
@@ -152,7 +168,9 @@ def robot_session_config(tc: TelemetryConfig) -> tuple[zenoh.Config, LinkInfo]:
     """Build and validate the runtime's zenoh config (see module docstring for the rules)."""
     if tc.zenoh_config is None:
         body = dict(_QUIET, mode="peer", listen={"endpoints": [tc.endpoint]}, connect={"endpoints": []})
-        return zenoh.Config.from_json5(json.dumps(body)), LinkInfo(False, False, (tc.endpoint,))
+        cfg = zenoh.Config.from_json5(json.dumps(body))
+        _limit_command_rate(cfg, tc)
+        return cfg, LinkInfo(False, False, (tc.endpoint,))
     src = Path(tc.zenoh_config)
     cfg = _load(src)
     listen = _json(cfg, "listen/endpoints")
@@ -181,6 +199,7 @@ def robot_session_config(tc: TelemetryConfig) -> tuple[zenoh.Config, LinkInfo]:
                           "usrpwd dictionary file, or tls/ endpoints with transport.link.tls.enable_mtls")
     if tc.commands_enabled and authenticated and not (_json(cfg, "access_control") or {}).get("enabled"):
         cfg.insert_json5("access_control", json.dumps(command_acl(tc.keys)))
+    _limit_command_rate(cfg, tc)
     return cfg, LinkInfo(networked, authenticated, tuple(listen))
 
 
