@@ -11,12 +11,15 @@ Timing contract (wall clock, :class:`bat_deploy.dds.clock.WallClock`):
   ``mode_machine`` changed since connect (latched).
 * :meth:`G1DdsBackend.write` encodes the command with its CRC (~10 us) and publishes it at once
   (reliable, keep-last 1, zero blocking time), with ``mode_pr`` as configured and ``mode_machine`` echoed
-  from the robot. Publish scheme: every control tick (default). Measured here (``bat-deploy bench``,
-  ``dds_republisher``): a 500 Hz republisher thread adds GIL contention to the control loop (a 2 ms
-  Python timer plus one ``ddspy_write`` each, ~2-3 % of a core and tick-time jitter of the same order as
-  the write itself), while the G1's motor drivers hold the last command between packets anyway
-  (``unitree_rl_gym``'s Python deploy commands the real G1 at 50 Hz). Set ``republish_hz`` to use the
-  republisher (it repeats the newest encoded command; the loop only swaps a reference).
+  from the robot. Publish scheme: every control tick (default). Measured on the 2-vCPU dev VM
+  (``bat_deploy.dds.bench.dds_publish_scheme``, 300 ticks of a 50 Hz loop with ~0.3 ms of work, 3 runs):
+  every tick, ``write`` costs ~65 us p50 / ~100 us p99 and the tick ~0.35 ms p50; a 500 Hz republisher
+  thread reached 440-495 Hz, used ~4 % of a core, and in 2 of 3 runs pushed the loop's tick p50 to
+  ~6.5 ms (p99 10-24 ms): the loop waits for the GIL behind the republisher (CPython's 5 ms switch
+  interval). The G1's motor drivers hold the last command between packets anyway (``unitree_rl_gym``'s
+  Python deploy commands the real G1 at 50 Hz), so the republisher buys nothing the robot needs and
+  costs the loop its timing. ``republish_hz`` keeps it available (it repeats the newest encoded command;
+  the loop only swaps a reference) for firmware that wants a steady 500 Hz stream.
 
 Start-up (``connect``): join the domain on the chosen NIC only; wait for the first good lowstate
 (``connect_timeout_s``), latch its ``mode_machine``; refuse to start (FaultError) when anyone else is
@@ -50,12 +53,14 @@ MODE_AB = 1
 
 
 class _LowStateInbox:
-    """Newest good lowstate from the listener thread: ``latest = (raw, t_rx)``, replaced atomically."""
+    """Newest good lowstate from the listener thread: ``latest = (raw, t_rx, seq)``, replaced atomically
+    (``seq`` counts good samples)."""
 
     def __init__(self, motor_index: np.ndarray, clock: Callable[[], float]) -> None:
         self._check = LowStateDecoder(motor_index)  # used from the listener thread only
         self._clock = clock
-        self.latest: tuple[bytes, float] | None = None
+        self.latest: tuple[bytes, float, int] | None = None
+        self.good = 0
         self.received = 0
         self.bad_crc_streak = 0
         self.bad_crc_total = 0
@@ -78,7 +83,8 @@ class _LowStateInbox:
                 self.bad_crc_total += 1
                 continue
             self.bad_crc_streak = 0
-            self.latest = (raw, t_rx)
+            self.good += 1
+            self.latest = (raw, t_rx, self.good)
             self.arrived.set()
 
 
@@ -142,6 +148,7 @@ class G1DdsBackend:
         self._cmd_writer: RawWriter | None = None
         self._active = False
         self._latched_fault = ""
+        self._read_seq = 0
         self._republisher: _Republisher | None = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -183,7 +190,7 @@ class G1DdsBackend:
             raise FaultError(f"another process is already publishing rt/lowcmd on domain {self.domain} "
                              f"({others} writer(s), {samples} recent sample(s)); refusing to start. Stop "
                              "the other controller (or Unitree's app/sport mode) first.")
-        raw, _ = inbox.latest  # type: ignore[misc]
+        raw = inbox.latest[0]  # type: ignore[index]
         self._decoder.load(raw)
         self.mode_machine = self._decoder.mode_machine
         self._cmd_writer = RawWriter(p, TOPIC_LOWCMD, LowCmd_)
@@ -245,7 +252,7 @@ class G1DdsBackend:
             self.fault = (f"{inbox.bad_crc_streak} consecutive lowstate samples failed their CRC "
                           f"({inbox.bad_crc_total} in total)")
             return False
-        raw, t_rx = latest
+        raw, t_rx, seq = latest
         age = self.clock.now() - t_rx
         if age > self.max_age_s:
             self.fault = f"lowstate is {age * 1e3:.0f} ms old (bound {self.max_age_s * 1e3:.0f} ms)"
@@ -259,6 +266,7 @@ class G1DdsBackend:
             return False
         dec.decode_into(state)
         state.stamp_s = t_rx
+        self._read_seq = seq
         self.fault = ""
         return True
 
@@ -274,6 +282,23 @@ class G1DdsBackend:
         self.writes += 1
 
     # ------------------------------------------------------------------ diagnostics
+    def wait_for_state(self, timeout_s: float) -> bool:
+        """Block until a good lowstate newer than the one the last ``read`` returned has arrived; False on
+        timeout (benchmarks and tools: the control loop never waits)."""
+        inbox, t_end = self._inbox, time.perf_counter() + timeout_s
+        while inbox.good == self._read_seq:
+            inbox.arrived.clear()
+            if inbox.good != self._read_seq:
+                break
+            if not inbox.arrived.wait(max(0.0, t_end - time.perf_counter())):
+                return False
+        return True
+
+    @property
+    def republisher_cpu_s(self) -> float:
+        """CPU time the republisher thread has used (s); 0 without one."""
+        return self._republisher.cpu_s if self._republisher is not None else 0.0
+
     @property
     def bad_crc_total(self) -> int:
         """Lowstate samples rejected for their CRC since connect."""
@@ -299,9 +324,11 @@ class _Republisher(threading.Thread):
         self._halt = threading.Event()
         self.latest: bytes | None = None
         self.sent = 0
+        self.cpu_s = 0.0
 
     def run(self) -> None:
         deadline = time.perf_counter()
+        cpu0 = time.thread_time()
         while not self._halt.is_set():
             wire = self.latest
             if wire is not None:
@@ -313,6 +340,7 @@ class _Republisher(threading.Thread):
                 self._halt.wait(delay)
             else:
                 deadline = time.perf_counter()
+            self.cpu_s = time.thread_time() - cpu0
 
     def stop(self) -> None:
         self._halt.set()
