@@ -1,0 +1,180 @@
+"""``bat-export``: turn trained models into a deployment bundle (see ``docs/export.md``).
+
+Exit codes: 0 written; 2 bad input (file, field and expected value named, nothing written); 3 parity
+failed (the ONNX graph does not reproduce the torch model; nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from bat_deploy.errors import BatDeployError, ConfigError
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated widths, e.g. 512,256,128") from None
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="bat-export", description="Trained models -> self-describing, parity-checked "
+                                                               "deployment bundles.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    c = sub.add_parser("controller", help="export a torch actor into a controller slot (pi_d / pi_c)")
+    c.add_argument("--spec", required=True, help="spec file or built-in name (e.g. paper_pi_d)")
+    c.add_argument("--out", required=True, type=Path, help="bundle folder to write or extend")
+    src = c.add_mutually_exclusive_group(required=True)
+    src.add_argument("--module", help="FILE.py:FACTORY returning an nn.Module (called with the spec's inputs)")
+    src.add_argument("--torchscript", type=Path, help="TorchScript actor (torch.jit.save)")
+    src.add_argument("--checkpoint", type=Path, help="rsl_rl / HumanoidVerse-style training checkpoint")
+    c.add_argument("--arch", type=_ints, help="expected hidden widths of the checkpoint's actor, e.g. 512,256,128")
+    c.add_argument("--activation", default="elu", help="activation between the checkpoint's layers (default elu)")
+    c.add_argument("--norm-eps", type=float, help="normalizer epsilon (default: 0.01 rsl_rl, 1e-5 running stats)")
+    c.add_argument("--slot", choices=["pi_d", "pi_c"], help="default: pi_c for motion trackers, else pi_d")
+    c.add_argument("--gains", help="YAML/JSON {kp: [...], kd: [...]} used in training, or 'robot' (default)")
+    c.add_argument("--recorded", type=Path, help=".npy (N, obs dim) or .npz of recorded observations for parity")
+    c.add_argument("--samples", type=int, default=200, help="random parity samples (default 200)")
+    c.add_argument("--tolerance", type=float, default=1e-5, help="max |onnx - torch| accepted (default 1e-5)")
+    c.add_argument("--clip-frames", type=int, help="frames of the motion clip a tracker plays")
+    c.add_argument("--robot", default="g1_29dof")
+
+    i = sub.add_parser("import-onnx", help="wrap an existing ONNX policy with a declared spec")
+    i.add_argument("--onnx", required=True, type=Path)
+    i.add_argument("--spec", required=True, help="spec file or built-in name (e.g. holosoma_loco)")
+    i.add_argument("--slot", required=True, choices=["pi_d", "pi_c"])
+    i.add_argument("--out", required=True, type=Path)
+    i.add_argument("--gains", help="gains when the graph carries none (FILE or 'robot'); checked against its metadata")
+    i.add_argument("--clip-frames", type=int, help="checked against the clip measured in the graph")
+    i.add_argument("--robot", default="g1_29dof")
+
+    d = sub.add_parser("default-bundle", help="write the default pair (holosoma-inference) as a self-contained folder")
+    d.add_argument("--out", required=True, type=Path)
+
+    s = sub.add_parser("switcher", help="export pi_sw, the Op-VQ-VAE option model and the fusion calibration")
+    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--pi-sw", required=True, help="FILE.py:FACTORY (nn.Module obs -> 2 logits) or a TorchScript file")
+    s.add_argument("--option-model", required=True,
+                   help="FILE.py:FACTORY returning export.switcher.OptionModel or "
+                        "(encoder, codebook, head[, mean, std])")
+    s.add_argument("--calibration-data", required=True, type=Path,
+                   help=".npz with sw_obs (N, D_sw), motion_windows (N, D_win), optional episode_ids (N,)")
+    s.add_argument("--sw-spec", default="paper_pi_sw")
+    s.add_argument("--option-spec", default="paper_op_vqvae")
+    s.add_argument("--decision-period-ticks", type=int, default=10, help="control ticks per decision (default 10)")
+    s.add_argument("--kl-window", type=int, default=25, help="decisions in the recent-token histogram (default 25)")
+    s.add_argument("--kl-smoothing", type=float, default=0.5, help="additive histogram smoothing (counts)")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--delta", type=float, help="threshold on Omega (default: from --delta-quantile)")
+    g.add_argument("--delta-quantile", type=float, default=0.9,
+                   help="delta = this quantile of Omega over the calibration decisions (default 0.9)")
+    s.add_argument("--samples", type=int, default=200)
+    s.add_argument("--tolerance", type=float, default=1e-5)
+    s.add_argument("--robot", default="g1_29dof")
+    return p
+
+
+def _need_torch() -> None:
+    try:
+        import onnx  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError as exc:
+        raise BatDeployError(f"{exc.name} is not installed; bat-export needs the export extra: "
+                             "pip install 'bat-deploy[export]'") from None
+
+
+def _controller(a: argparse.Namespace) -> int:
+    _need_torch()
+    from export.controller import export_controller
+    from export.sources import load_checkpoint, load_factory, load_torchscript
+
+    normalizer = None
+    if a.module:
+        actor, source = load_factory(a.module), {"module": a.module}
+    elif a.torchscript:
+        actor, source = load_torchscript(a.torchscript), {"torchscript": str(a.torchscript)}
+    else:
+        actor, normalizer = load_checkpoint(a.checkpoint, a.arch, a.activation, a.norm_eps)
+        source = {"checkpoint": str(a.checkpoint), "activation": a.activation}
+    r = export_controller(actor, a.spec, a.out, slot=a.slot, normalizer=normalizer, gains=a.gains, robot=a.robot,
+                          recorded=a.recorded, n_random=a.samples, tolerance=a.tolerance, clip_frames=a.clip_frames,
+                          source=source)
+    print(f"parity OK  {r.report.summary()}")
+    if normalizer is not None:
+        print(f"normalizer folded into the graph: {normalizer.kind}, eps {normalizer.eps:g}, count {normalizer.count}")
+    print(f"wrote {r.onnx} and {r.manifest}")
+    if not r.complete:
+        print("bundle is not complete yet: export the other controller slot into the same folder "
+              "(bat-export controller --slot ... or bat-export import-onnx ...)")
+    else:
+        print(f"bundle loads; next: bat-deploy check {a.out}")
+    return 0
+
+
+def _option_model(ref: str) -> Any:
+    """An ``export.switcher.OptionModel`` from ``FILE.py:FACTORY`` (torch is imported lazily)."""
+    from export.sources import call_factory
+    from export.switcher import OptionModel
+
+    made = call_factory(ref, "--option-model")
+    if isinstance(made, OptionModel):
+        return made
+    if isinstance(made, tuple) and len(made) in (3, 5):
+        return OptionModel(*made)
+    raise ConfigError(ref, "--option-model", f"returned {type(made).__name__}; expected an OptionModel or "
+                                             "(encoder, codebook, head[, mean, std])")
+
+
+def _switcher(a: argparse.Namespace) -> int:
+    _need_torch()
+    from export.sources import load_factory, load_torchscript
+    from export.switcher import export_switcher
+
+    pi_sw = load_torchscript(Path(a.pi_sw)) if a.pi_sw.endswith((".pt", ".pth")) else load_factory(a.pi_sw, "--pi-sw")
+    r = export_switcher(pi_sw, _option_model(a.option_model), a.out, a.calibration_data, sw_spec=a.sw_spec,
+                        option_spec=a.option_spec, robot=a.robot, decision_period_ticks=a.decision_period_ticks,
+                        kl_window=a.kl_window, kl_smoothing=a.kl_smoothing, delta=a.delta,
+                        delta_quantile=a.delta_quantile, n_random=a.samples, tolerance=a.tolerance)
+    for rep in r.reports:
+        print(f"parity OK  {rep.summary()}")
+    cal = r.calibration
+    print(f"fusion calibration from {len(r.signals['omega'])} decisions: codebook {cal.p_train.size} entries, "
+          f"delta {cal.delta:.3f}, decision every {a.decision_period_ticks} ticks")
+    print(f"wrote {r.manifest}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``bat-export``."""
+    a = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        if a.command == "controller":
+            return _controller(a)
+        if a.command == "switcher":
+            return _switcher(a)
+        if a.command == "import-onnx":
+            from export.import_onnx import import_onnx
+
+            manifest = import_onnx(a.onnx, a.spec, a.slot, a.out, gains=a.gains, robot=a.robot,
+                                   clip_frames=a.clip_frames)
+            print(f"imported {a.onnx} as {a.slot}; wrote {manifest}")
+            return 0
+        from export.import_onnx import default_bundle
+
+        manifest = default_bundle(a.out)
+        print(f"wrote the default bundle to {a.out} ({manifest.name} + ONNX files with SHA-256); "
+              f"check it with: bat-deploy check {a.out}")
+        return 0
+    except BatDeployError as exc:
+        print(f"bat-export: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
