@@ -286,7 +286,10 @@ def probe_finite(policy: OnnxPolicy, src: Path, where: str) -> None:
     """Run the graph once on zero inputs; every output must be finite (catches NaN/Inf weights)."""
     for buf in policy.inputs.values():
         buf.fill(0.0)
-    policy.run()
+    try:
+        policy.run()
+    except Exception as exc:  # ORT raises several unrelated types for a graph that cannot run
+        raise ConfigError(src, f"{where}.onnx", f"{policy.path.name} fails to run on a zero input: {exc}") from None
     for name, out in policy.outputs.items():
         if not np.isfinite(out).all():
             raise ConfigError(src, f"{where}.onnx", f"{policy.path.name} output {name!r} is not finite on a zero "

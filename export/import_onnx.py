@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from bat_deploy.bundle import DEFAULT_MANIFEST, MANIFEST_NAME, check_layout, load_bundle, load_controller, resolve_file
+from bat_deploy.check import measure_clip_frames
 from bat_deploy.contract import read_contract, verify_contract
 from bat_deploy.errors import ConfigError
 from bat_deploy.policy.onnx_runner import OnnxPolicy
@@ -115,31 +116,6 @@ def reconcile(meta: dict[str, str], spec: ControllerSpec, robot: JointTable, lab
             raise ConfigError(label, "metadata default_joint_pos", f"joint {i} ({robot.names[i]}) is {d[i]:g}; the "
                                                                    f"robot's default pose is {robot.default_pose[i]:g}")
     return kp, kd, "metadata" if meta_gains is not None else "--gains"
-
-
-def measure_clip_frames(policy: OnnxPolicy, output: str = "joint_pos") -> int | None:
-    """Frames of the motion clip baked into a graph with a ``time_step`` input: the first time step whose
-    reference output equals the clamped end of the clip, plus one (None if the graph has no such output)."""
-    ts = [i.name for i in policy.spec.inputs if i.source == "time_step"]
-    if not ts or output not in policy.outputs:
-        return None
-
-    def at(t: float) -> np.ndarray:
-        policy.inputs[ts[0]].fill(t)
-        policy.run()
-        return policy.outputs[output].copy()
-
-    final = at(1e7)
-    lo, hi = 0, 1 << 22
-    if not np.array_equal(at(hi), final):
-        return None
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if np.array_equal(at(mid), final):
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo + 1
 
 
 def import_onnx(onnx_path: Path, spec_ref: str | dict, slot: str, out_dir: Path, *, gains: str | None = None,
