@@ -192,3 +192,43 @@ def test_wire_faults_damp_within_the_watchdog_bound(bundle, tmp_path, fault, why
     assert damp_t > last_good
     bound = be.max_age_s + rt.cfg.safety.max_stale_ticks * bundle.control_dt + 2 * bundle.control_dt
     assert damp_t - last_good <= bound, f"damped {damp_t - last_good:.3f} s after the fault (bound {bound})"
+
+
+def test_release_sport_mode_frees_the_motors() -> None:
+    # bat-sim --sport-mode: the built-in controller owns the motors (lowcmd ignored) until released.
+    sim = SimThread(25, 3.0, sport_mode=True)
+    said: list[str] = []
+    be = G1DdsBackend("lo", 25, G1_29DOF, port_base=PORT_BASE, release_sport_mode=True, log=said.append)
+    try:
+        be.connect()
+        be.activate()
+        state, cmd = RobotState(N), RobotCommand(N)
+        cmd.enable, cmd.kd[:] = True, 1.0
+        for _ in range(20):
+            be.read(state)
+            be.write(cmd)
+            time.sleep(0.02)
+    finally:
+        be.close()
+        sim.join()
+    assert any("built-in controller 'ai'" in m and "releasing" in m for m in said)
+    assert any(m.startswith("motion_switcher: released") for m in said)
+    c = sim.sim.counters
+    assert c.ignored_in_sport_mode == 0 and c.commands >= 15
+
+
+def test_terminal_keys_press_remote_buttons() -> None:
+    sim = DdsSimulator("lo", 26, port_base=PORT_BASE, elastic_band=True, log=lambda msg: None)
+    try:
+        sim.on_terminal_key("s")
+        assert sim._keys_at(sim.physics.time_s + 0.1) == int(Key.START)
+        assert sim._keys_at(sim.physics.time_s + 0.3) == 0  # a press is held 0.2 s
+        sim.physics.step(round(0.3 / sim.physics.dt))
+        sim.on_terminal_key("e")
+        assert sim._keys_at(sim.physics.time_s) == int(Key.L1 | Key.R1)
+        sim.on_terminal_key("up")
+        assert sim._sticks[1] == 0.25  # ly
+        sim.on_terminal_key("b")
+        assert sim._band is None
+    finally:
+        sim.close()

@@ -158,6 +158,8 @@ class MotionSwitcherClient:
             t_resend = min(t_end, time.monotonic() + RESEND_S)
             while time.monotonic() < t_resend:
                 for resp in self._reader.take(8):
+                    if not isinstance(resp, Response_):  # dispose/unregister notice
+                        continue
                     ident = resp.header.identity
                     if ident.id == request_id and ident.api_id == api_id:
                         return int(resp.header.status.code), resp.data
@@ -228,6 +230,8 @@ class MotionSwitcherService(threading.Thread):
     def run(self) -> None:
         while not self._halt.is_set():
             for req in self._requests.take(8):
+                if not isinstance(req, Request_):  # dispose/unregister notice of a departed client
+                    continue
                 ident = req.header.identity
                 if ident.id not in self._seen:
                     self._seen.add(ident.id)
