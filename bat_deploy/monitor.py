@@ -27,8 +27,9 @@ from bat_deploy.recording.channels import SIGNAL_NAMES
 from bat_deploy.telemetry.client import LATENCY_EDGES_US, MonitorSnapshot, TelemetryClient
 from bat_deploy.telemetry.config import LOOPBACK_ENDPOINT
 
-MODE_STYLES = {"PASSIVE": "grey70", "RAMP": "cyan", "HOLD": "green", "RUN": "bold green", "DAMP": "bold red"}
-CONTROLLER_STYLES = {"pi_d": "bold blue", "pi_c": "bold dark_orange"}
+MODE_STYLES = {"PASSIVE": "grey70", "RAMP": "bright_cyan", "HOLD": "green", "RUN": "bold bright_green",
+               "DAMP": "bold white on red"}
+CONTROLLER_STYLES = {"pi_d": "bold dodger_blue1", "pi_c": "bold dark_orange"}
 STALE_S = 0.5
 """A link with no tick for this long (s) shows as stale."""
 
@@ -64,11 +65,11 @@ def _link(s: MonitorSnapshot) -> Text:
 
 def _state_panel(s: MonitorSnapshot) -> Panel:
     t = _grid(("left", "bold"), ("left", ""), pad=2)
-    t.add_row("mode", Text(s.mode, style=MODE_STYLES.get(s.mode, "")))
+    t.add_row("mode", Text.assemble((s.mode, MODE_STYLES.get(s.mode, ""))))
     dwell = f"  for {s.dwell_s:.1f} s" if math.isfinite(s.dwell_s) else ""
-    t.add_row("active", Text(s.active, style=CONTROLLER_STYLES.get(s.active, "")) + Text(dwell))
+    t.add_row("active", Text.assemble((s.active, CONTROLLER_STYLES.get(s.active, "")), dwell))
     t.add_row("tick", f"{s.tick}  t = {_num(s.t, '{:.2f}')} s")
-    fault = Text(f"{s.fault} {s.fault_name}", style="bold red") if s.fault else Text("none", style="green")
+    fault = Text.assemble((f"{s.fault} {s.fault_name}", "bold bright_red") if s.fault else ("none", "green"))
     t.add_row("fault", fault)
     t.add_row("link", _link(s))
     t.add_row("rx", f"{s.ticks_received} ticks, {s.ticks_missing} missing")
@@ -97,7 +98,7 @@ def _latency_panel(s: MonitorSnapshot) -> Panel:
         label = f">= {lo / 1000:g} ms" if math.isinf(hi) else f"< {hi / 1000:g} ms"
         style = "red" if math.isinf(hi) else "cyan"
         n = math.ceil(count / peak * 30) if count else 0
-        t.add_row(label, Text("▇" * n, style=style), str(count))
+        t.add_row(label, Text("█" * n, style=style), str(count))
     stats = (f"p50 {_num(s.latency_p50_us, '{:.0f}')} us   p99 {_num(s.latency_p99_us, '{:.0f}')} us   "
              f"max {_num(s.latency_max_us, '{:.0f}')} us   overruns {s.overruns}")
     return Panel(Group(t, Text(stats, style="bold")), title="tick time (stage total)", border_style="cyan")
@@ -121,7 +122,7 @@ def _events_panel(s: MonitorSnapshot) -> Panel:
         if kind == "transition":
             body, style = f"{e.get('from')} -> {e.get('to')} {e.get('why', '')}", "white"
         elif kind == "fault":
-            body, style = str(e.get("fault", e.get("name", ""))), "bold red"
+            body, style = str(e.get("fault", e.get("name", ""))), "bold bright_red"
         elif kind == "switch":
             body, style = f"{e.get('from')} -> {e.get('to')}", "dark_orange"
         elif kind == "command":

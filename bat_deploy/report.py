@@ -179,12 +179,14 @@ def plot_tick_latency(run: RunData, path: Path) -> Path:
     bins = np.geomspace(lo, hi, 60)
     ax.hist(total, bins=bins, color="#4c72b0")
     ax.set_xscale("log")
+    ax.set_yscale("log")  # single missed deadlines stay visible next to thousands of normal ticks
+    ax.set_ylim(bottom=0.7)
     p50, p99 = np.percentile(total, [50, 99])
     for x, label, color in ((p50, f"p50 {p50:.0f} us", "#2e7d32"), (p99, f"p99 {p99:.0f} us", "#ef6c00"),
                             (dt_us, f"deadline {dt_us / 1000:.0f} ms", "#c62828")):
         ax.axvline(x, color=color, lw=1.5, ls="--", label=label)
     ax.set_xlabel("tick time, stage 'total' (us, log)")
-    ax.set_ylabel("ticks")
+    ax.set_ylabel("ticks (log)")
     misses = int((total > dt_us).sum())
     ax.set_title(f"Tick latency: {len(total)} ticks, {misses} over the deadline, overruns "
                  f"{int(ticks['overruns'][-1])}")

@@ -33,6 +33,9 @@ from bat_deploy.sinks import RingSink, yield_gil
 from bat_deploy.telemetry.codec import dtype_to_json, to_json
 from bat_deploy.tick_record import tick_dtype
 
+ENCODE_SLICE = 2
+"""Records encoded per channel between GIL yields."""
+
 
 def default_run_path(root: str | Path = "runs", label: str = "run") -> Path:
     """``<root>/<UTC yyyymmdd-hhmmss>_<label>/run.mcap`` (the folder is not created here)."""
@@ -98,13 +101,17 @@ class McapRecorder(RingSink):
             "wall_at_start_ns": str(self._wall_at_start_ns)})
 
     def handle_ticks(self, batch: np.ndarray) -> None:
-        log_ns = [self._log_ns(t) for t in batch["t"].tolist()]
-        ticks = batch["tick"].tolist()
+        """Encode in slices of ``ENCODE_SLICE`` records per channel, yielding the GIL after each (~100 us
+        of pure Python), so a lockstep sim loop or a waking real-time loop never waits long for it."""
         w = self._writer
-        for ch, ch_id in zip(TICK_CHANNELS, self._tick_ids, strict=True):
-            for msg, ns, seq in zip(encode_batch(batch, ch), log_ns, ticks, strict=True):
-                w.add_message(ch_id, log_time=ns, data=msg, publish_time=ns, sequence=seq & 0xFFFFFFFF)
-            yield_gil()
+        for start in range(0, len(batch), ENCODE_SLICE):
+            part = batch[start:start + ENCODE_SLICE]
+            log_ns = [self._log_ns(t) for t in part["t"].tolist()]
+            ticks = part["tick"].tolist()
+            for ch, ch_id in zip(TICK_CHANNELS, self._tick_ids, strict=True):
+                for msg, ns, seq in zip(encode_batch(part, ch), log_ns, ticks, strict=True):
+                    w.add_message(ch_id, log_time=ns, data=msg, publish_time=ns, sequence=seq & 0xFFFFFFFF)
+                yield_gil()
         self.messages_written += len(batch) * len(TICK_CHANNELS)
 
     def handle_event(self, event: dict[str, Any]) -> None:

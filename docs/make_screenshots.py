@@ -1,0 +1,111 @@
+"""Regenerate the screenshots in docs/: the bat-monitor view of a live (synthetic) run, and report plots.
+
+    PYTHONPATH=. python docs/make_screenshots.py
+
+The monitor frame is the real view rendered from a real ``TelemetryClient`` connected over loopback zenoh
+to a ``TelemetrySink`` fed by the synthetic 50 Hz producer; rich's styled lines are drawn into a PNG with
+Pillow (DejaVu Sans Mono). The report plots come from ``bat_deploy.report`` on a 60 s synthetic record
+with a fault near the end, cut short by stopping the writer without closing it (as a crash would).
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import matplotlib
+from PIL import Image, ImageDraw, ImageFont
+from rich.console import Console
+from rich.terminal_theme import MONOKAI
+
+from bat_deploy.monitor import render
+from bat_deploy.operator_input import OperatorInputs
+from bat_deploy.recording.mcap_recorder import McapRecorder
+from bat_deploy.report import report
+from bat_deploy.telemetry.client import TelemetryClient
+from bat_deploy.telemetry.config import TelemetryConfig, free_loopback_endpoint
+from bat_deploy.telemetry.operator_link import OperatorLink
+from bat_deploy.telemetry.synthetic import SyntheticRun, run_paced
+from bat_deploy.tick_record import new_tick_record
+
+DOCS = Path(__file__).resolve().parent
+FONT_DIR = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
+BG, FG = (18, 18, 24), (220, 220, 220)
+
+
+def rich_to_png(renderable: object, path: Path, width: int = 120, size: int = 15) -> Path:
+    """Draw a rich renderable (colours, bold) as a terminal-like PNG."""
+    console = Console(width=width, color_system="truecolor", force_terminal=True, record=False)
+    lines = console.render_lines(renderable, console.options, pad=True)
+    regular = ImageFont.truetype(str(FONT_DIR / "DejaVuSansMono.ttf"), size)
+    bold = ImageFont.truetype(str(FONT_DIR / "DejaVuSansMono-Bold.ttf"), size)
+    cw = regular.getlength("M")
+    ch = int(size * 1.35)
+    img = Image.new("RGB", (round(cw * width) + 24, ch * len(lines) + 24), BG)
+    draw = ImageDraw.Draw(img)
+    for row, line in enumerate(lines):
+        col = 0
+        for seg in line:
+            style = seg.style
+            fg, bg = FG, None
+            if style is not None:
+                if style.color is not None and not style.color.is_default:
+                    fg = style.color.get_truecolor(MONOKAI)
+                if style.bgcolor is not None and not style.bgcolor.is_default:
+                    bg = style.bgcolor.get_truecolor(MONOKAI, foreground=False)
+            x, y = 12 + col * cw, 12 + row * ch
+            n = len(seg.text)
+            if bg is not None:
+                draw.rectangle([x, y, x + n * cw, y + ch], fill=tuple(bg))
+            font = bold if style is not None and style.bold else regular
+            if seg.text and set(seg.text) == {"█"}:  # full blocks: fill, glyphs leave seams
+                draw.rectangle([x, y + 1, x + n * cw, y + ch - 2], fill=tuple(fg))
+            else:
+                draw.text((x, y + 2), seg.text, font=font, fill=tuple(fg))
+            col += n
+    img.save(path)
+    return path
+
+
+def monitor_screenshot(path: Path) -> Path:
+    ep = free_loopback_endpoint()
+    inputs = OperatorInputs()
+    link = OperatorLink(TelemetryConfig(endpoint=ep), 29, inputs)
+    client = TelemetryClient(endpoint=ep, retry_s=0.05).start()
+    try:
+        client.wait_connected(5.0)
+        loop = threading.Thread(target=run_paced, args=([link.sink], 560),
+                                kwargs={"producer": SyntheticRun(seed=5)})
+        loop.start()
+        time.sleep(6.0)
+        client.send_command("task", "dance_a")  # refused: commands are not enabled -> shows in events
+        time.sleep(4.7)  # past the synthetic 21 ms stall at tick 500 (an overrun in the histogram)
+        frame = render(client.model.snapshot(), "g1", ep, "")
+        loop.join()
+    finally:
+        client.close()
+        link.close()
+    return rich_to_png(frame, path)
+
+
+def report_screenshots(out: Path) -> dict[str, str]:
+    tmp = Path(tempfile.mkdtemp())
+    rec = McapRecorder(tmp / "run.mcap", 29, capacity=4000)
+    rec.on_start({"task": "synthetic 60 s demo (crash at the end)", "control_dt": 0.02, "bundle": "synthetic"})
+    producer, r = SyntheticRun(seed=11, fault_at_s=52.0), new_tick_record(29)
+    for i in range(3000):
+        for e in producer.fill(r, i, i * 0.02):
+            rec.on_event(e)
+        rec.on_tick(r)
+    time.sleep(1.0)  # drained and flushed, but never closed: no summary, no footer
+    summary = report(tmp / "run.mcap", out)
+    shutil.rmtree(tmp, ignore_errors=True)
+    return summary["plots"]
+
+
+if __name__ == "__main__":
+    print(monitor_screenshot(DOCS / "monitor.png"))
+    print(report_screenshots(DOCS / "report"))
