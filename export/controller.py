@@ -62,7 +62,7 @@ def export_controller(actor: torch.nn.Module, spec_ref: str, out_dir: Path, *, s
     table = get_robot(robot)
     check_layout(spec, table, Path(spec.source), "spec")
     kp, kd, gains_from = read_gains(gains, robot)
-    model = NormalizedActor(actor, normalizer).eval()
+    model = (actor if normalizer is None else NormalizedActor(actor, normalizer)).eval()
     mean = std = None
     if normalizer is not None:
         mean, std = normalizer.mean.numpy(), normalizer.denom.numpy()

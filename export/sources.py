@@ -18,6 +18,7 @@ from __future__ import annotations
 import importlib.util
 import re
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -109,7 +110,9 @@ def load_torchscript(path: Path) -> nn.Module:
     if not path.is_file():
         raise ConfigError(path, "--torchscript", "does not exist")
     try:
-        return torch.jit.load(str(path), map_location="cpu")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return torch.jit.load(str(path), map_location="cpu")
     except (RuntimeError, ValueError) as exc:
         raise ConfigError(path, "--torchscript", f"is not a TorchScript file ({str(exc).splitlines()[0]})") from None
 

@@ -40,8 +40,13 @@ def export_graph(model: torch.nn.Module, spec: ControllerSpec, path: Path) -> No
     """Trace ``model`` (called with the spec's inputs, in order) into ``path``; outputs named as the spec's."""
     model.eval()
     example = tuple(torch.zeros(i.shape) for i in spec.inputs)
-    with torch.no_grad():
-        out = model(*example)
+    try:
+        with torch.no_grad():
+            out = model(*example)
+    except Exception as exc:  # whatever the user's forward raises, report it against the spec's shapes
+        shapes = ", ".join(f"{i.name} {list(i.shape)}" for i in spec.inputs)
+        raise ConfigError(spec.source, "inputs", f"the model fails on the spec's inputs ({shapes}): "
+                                                 f"{str(exc).splitlines()[0]}") from None
     outs = out if isinstance(out, tuple | list) else (out,)
     if len(outs) != len(spec.outputs):
         raise ConfigError(spec.source, "outputs", f"the model returns {len(outs)} tensors; the spec declares "
