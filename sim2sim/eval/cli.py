@@ -1,0 +1,135 @@
+"""``bat-eval``: evaluate decision modes on a suite, generate D_Op, (re)generate the built-in suites.
+
+Examples::
+
+    bat-eval --suite heldout --modes fixed_d,fixed_c,schedule,heuristic,oracle --json results.json --plots out/
+    bat-eval --suite train --modes oracle --dop data/dop_train          # D_Op; rerun to resume
+    bat-eval --suite my_suite.yaml --modes schedule --limit 5 --workers 2
+    bat-eval --suite heldout --modes schedule --engine ray --ray-address auto
+    bat-eval --make-suites --seed 0 --out sim2sim/suites
+
+Exit status: 0 done, 2 bad input (the message names the file, field and expected value).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from bat_deploy.errors import ConfigError
+from sim2sim.eval.jobs import default_workers, make_jobs, run_local, run_ray
+from sim2sim.eval.metrics import aggregate
+from sim2sim.eval.modes import MODE_NAMES
+from sim2sim.eval.oracle import OracleConfig, write_dop_index
+from sim2sim.eval.report import plot_success, plot_timelines, switching_table, tracking_table, write_json
+from sim2sim.eval.suite import SUITES_DIR, dump_suite, generate_suites, load_suite
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="bat-eval", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--suite", default="heldout", help="built-in suite (train, heldout) or a suite YAML file")
+    p.add_argument("--modes", default="fixed_d,fixed_c,schedule,heuristic,oracle",
+                   help=f"comma-separated decision modes: {', '.join(MODE_NAMES)}")
+    p.add_argument("--json", type=Path, help="write results JSON here")
+    p.add_argument("--plots", type=Path, help="write PNG plots into this folder")
+    p.add_argument("--limit", type=int, help="only the first N sequences")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--engine", choices=("pool", "ray"), default="pool", help="local process pool or Ray")
+    p.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
+    p.add_argument("--dop", type=Path, help="write the oracle's D_Op files here (resumable: done files are kept)")
+    p.add_argument("--horizon", type=int, default=OracleConfig.horizon, help="oracle horizon H (ticks)")
+    p.add_argument("--stride", type=int, default=OracleConfig.stride, help="oracle stride s (ticks)")
+    p.add_argument("--gamma", type=float, default=OracleConfig.gamma, help="oracle discount per tick")
+    p.add_argument("--temperature", type=float, default=OracleConfig.temperature, help="soft-target temperature")
+    p.add_argument("--alpha", type=float, default=OracleConfig.alpha_thr, help="stability gating Agg threshold")
+    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (runs are deterministic per seed)")
+    p.add_argument("--make-suites", action="store_true", help="generate train.yaml and heldout.yaml and exit")
+    p.add_argument("--n-train", type=int, default=60)
+    p.add_argument("--n-heldout", type=int, default=40)
+    p.add_argument("--out", type=Path, default=SUITES_DIR, help="folder for --make-suites")
+    return p
+
+
+def _make_suites(args: argparse.Namespace, con: Console) -> int:
+    train, held = generate_suites(args.seed, args.n_train, args.n_heldout)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for doc in (train, held):
+        dump_suite(doc, args.out / f"{doc['name']}.yaml")
+        con.print(f"wrote {args.out / (doc['name'] + '.yaml')} ({len(doc['sequences'])} sequences)")
+    return 0
+
+
+def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
+    """Run the evaluation described by ``args``; returns the results document."""
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    bad = [m for m in modes if m not in MODE_NAMES]
+    if bad or not modes:
+        raise ConfigError("command line", "--modes",
+                          f"has {bad or modes!r}; expected names from {', '.join(MODE_NAMES)}")
+    suite = load_suite(args.suite)
+    cfg = OracleConfig(args.horizon, args.stride, args.gamma, args.temperature, args.alpha)
+    if args.dop is not None and "oracle" not in modes:
+        raise ConfigError("command line", "--dop", "needs the oracle mode in --modes (D_Op comes from the oracle)")
+    jobs = make_jobs(suite, modes, cfg, str(args.dop) if args.dop else None, args.limit, args.seed)
+    workers = args.workers or default_workers()
+    con.print(f"suite [bold]{suite.name}[/bold] ({suite.split}, clock={suite.clock}): {len(jobs)} runs of "
+              f"{len(jobs) // len(modes)} sequences x {len(modes)} modes on "
+              f"{'Ray' if args.engine == 'ray' else f'{workers} processes'}")
+    results: dict[str, list[dict[str, Any]]] = {m: [] for m in modes}
+    stream = run_ray(jobs, args.ray_address) if args.engine == "ray" else run_local(jobs, workers)
+    t0 = time.perf_counter()
+    cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TimeRemainingColumn())
+    with Progress(*cols, console=con, transient=False) as prog:
+        bars = {m: prog.add_task(m, total=sum(j.mode == m for j in jobs)) for m in modes}
+        for job, res in stream:
+            results[job.mode].append(res)
+            ok = "ok" if res["success"] else "fail"
+            prog.update(bars[job.mode], advance=1, description=f"{job.mode} ({res['sequence']} {ok})")
+    for m in modes:
+        results[m].sort(key=lambda r: r["sequence"])
+    agg = {m: aggregate(results[m]) for m in modes}
+    con.print(switching_table(agg, f"{suite.name}: switching-based control ({agg[modes[0]]['n']} sequences)"))
+    con.print(tracking_table(agg, f"{suite.name}: tracking and robustness"))
+    doc = {"suite": suite.name, "split": suite.split, "source": suite.source, "clock": suite.clock,
+           "oracle": asdict(cfg), "success_criteria": asdict(suite.success), "seed": args.seed,
+           "wall_s": round(time.perf_counter() - t0, 1),
+           "modes": {m: {**agg[m], "runs": results[m]} for m in modes}}
+    if args.dop is not None:
+        index = write_dop_index(args.dop, suite.name, cfg)
+        con.print(f"D_Op: {len(index['sequences'])} sequences in {args.dop} (index.json)")
+    if args.json is not None:
+        write_json(args.json, doc)
+        con.print(f"results: {args.json}")
+    if args.plots is not None:
+        args.plots.mkdir(parents=True, exist_ok=True)
+        plot_success(agg, args.plots / f"{suite.name}_success.png")
+        plot_timelines(results, args.plots / f"{suite.name}_timelines.png")
+        con.print(f"plots: {args.plots}")
+    return doc
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``bat-eval``."""
+    args = _parser().parse_args(argv)
+    con = Console(stderr=False)
+    try:
+        if args.make_suites:
+            return _make_suites(args, con)
+        evaluate(args, con)
+    except ConfigError as err:
+        print(f"bat-eval: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

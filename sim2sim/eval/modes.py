@@ -1,0 +1,100 @@
+"""Decision modes that need more context than ``propose(desired_by_task, active)`` gives, and the
+time-clocked task runner of the evaluation.
+
+Both modes implement :class:`bat_deploy.switching.DecisionMode` and are bound to the running
+:class:`~bat_deploy.runtime.Runtime` (``mode.bind(rt)``) to read the task and the reference; the runtime's
+:class:`~bat_deploy.switching.Switcher` still applies its guards (minimum dwell, the stability gate for
+hand-backs) to whatever they propose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from bat_deploy.switching import AGILE, STABLE, FixedMode, ScheduleMode
+from bat_deploy.tasks import TaskRunner
+from sim2sim.eval.reference import ClipReference
+
+MODE_NAMES = ("fixed_d", "fixed_c", "schedule", "heuristic", "oracle")
+"""Decision modes ``bat-eval`` knows (learned modes join later)."""
+
+
+class ClockedTaskRunner(TaskRunner):
+    """The task runner with the paper's clock: a dance phrase plays in real time from the moment its
+    segment begins, whichever controller is active (the deployment's :class:`TaskRunner` advances the
+    phrase only while the tracker drives). Everything else (segment order, commands, the held last frame
+    until the hand-back, the rest frame before a dance) is the base class's."""
+
+    def step(self, t_s: float, agile_active: bool, vel_out: Any) -> int:
+        """Advance one tick; see :meth:`TaskRunner.step`."""
+        in_dance = not self.done and self.segment.frames is not None
+        return super().step(t_s, agile_active or in_dance, vel_out)
+
+
+@dataclass
+class HeuristicMode:
+    """A human operator's rule: the agile tracker while the reference is dynamic, the stable controller
+    otherwise.
+
+    During a dance segment the reference's joint-speed norm (rad/s, all joints) is looked at over the next
+    ``lookahead_s``: above ``on_rps`` -> pi_C; pi_C is kept until the whole look-ahead window is below
+    ``off_rps`` (hysteresis). Outside dance segments (stand, walk, the task's end) -> pi_D.
+    """
+
+    clip: ClipReference
+    on_rps: float = 10.0
+    off_rps: float = 7.0
+    lookahead_s: float = 0.5
+    name: str = "heuristic"
+    period_ticks: int = 1
+    _rt: Any = field(default=None, repr=False)
+
+    def bind(self, rt: Any) -> None:
+        """Attach to the runtime whose task and reference this mode reads."""
+        self._rt = rt
+
+    def propose(self, desired_by_task: int, active: int) -> int:
+        tr = self._rt.task_runner
+        if tr.done or tr.segment.frames is None:
+            return STABLE
+        f = self.clip.index(tr.frame)
+        n = max(1, round(self.lookahead_s / self.clip.dt))
+        window = self.clip.joint_speed[f:min(f + n, tr.segment.frames[1], self.clip.frames)]
+        peak = float(window.max()) if window.size else 0.0
+        if active == AGILE:
+            return AGILE if peak >= self.off_rps else STABLE
+        return AGILE if peak > self.on_rps else STABLE
+
+
+@dataclass
+class LabelMode:
+    """Proposes whatever label an outside decider (the sliding-horizon oracle) last set."""
+
+    name: str = "oracle"
+    period_ticks: int = 1
+    label: int = STABLE
+
+    def bind(self, rt: Any) -> None:
+        """Nothing to read from the runtime; the oracle writes :attr:`label`."""
+
+    def propose(self, desired_by_task: int, active: int) -> int:
+        return self.label
+
+
+def make_eval_mode(name: str, clip: ClipReference) -> Any:
+    """A decision mode by name (see :data:`MODE_NAMES`); unknown names list the choices."""
+    if name == "fixed_d":
+        return FixedMode(STABLE, "fixed_d")
+    if name == "fixed_c":
+        return FixedMode(AGILE, "fixed_c")
+    if name == "schedule":
+        return ScheduleMode()
+    if name == "heuristic":
+        return HeuristicMode(clip)
+    if name == "oracle":
+        return LabelMode()
+    raise ValueError(f"unknown decision mode {name!r}; choose from {', '.join(MODE_NAMES)}")
+
+
+__all__ = ["MODE_NAMES", "ClockedTaskRunner", "HeuristicMode", "LabelMode", "make_eval_mode"]
