@@ -110,8 +110,10 @@ def parse_fault_script(spec: str, field: str = "--fault-script") -> list[WireFau
 class SimCounters:
     """What happened on the wire, and the ground truth a test needs (printed / written at exit).
 
-    ``min_base_height_m``: lowest pelvis height seen (m, a fall shows as < ~0.5); ``final_base_pos_w``:
-    pelvis position in the world at the end (m)."""
+    ``min_base_height_m``: lowest pelvis height seen (m, a fall shows as < ~0.5);
+    ``min_base_height_controlled_m``: the same while the applied command had position gains (not passive,
+    not damping: a damped robot sits down by design); ``final_base_pos_w``: pelvis position at the end (m).
+    """
 
     published: int = 0
     commands: int = 0
@@ -120,6 +122,7 @@ class SimCounters:
     ignored_in_sport_mode: int = 0
     overruns: int = 0
     min_base_height_m: float = math.inf
+    min_base_height_controlled_m: float = math.inf
     final_base_pos_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
@@ -174,6 +177,7 @@ class DdsSimulator:
         self._sticks = np.zeros(4)
         self._sticks_sent = np.full(4, np.nan)
         self._a_seen = False
+        self._position_controlled = False
         self._halt = False
 
     # ------------------------------------------------------------------ operator input
@@ -243,6 +247,7 @@ class DdsSimulator:
         np.copyto(cmd.q_target, dec.q[s])
         np.copyto(cmd.dq_target, dec.dq[s])
         self.physics.apply_command(cmd)
+        self._position_controlled = cmd.enable and bool(cmd.kp.any())
 
     def _publish(self, t: float) -> None:
         mode_machine, corrupt = self.mode_machine, False
@@ -282,7 +287,10 @@ class DdsSimulator:
         self._apply_newest_command()
         self.physics.step(1)
         c = self.counters
-        c.min_base_height_m = min(c.min_base_height_m, self.physics.base_height_m)
+        h = self.physics.base_height_m
+        c.min_base_height_m = min(c.min_base_height_m, h)
+        if self._position_controlled:
+            c.min_base_height_controlled_m = min(c.min_base_height_controlled_m, h)
         if self.physics.ticks % self.publish_every == 0:
             self._publish(self.physics.time_s)
 
@@ -363,7 +371,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sim._log(f"done: {c.published} lowstate published, {c.commands} lowcmd received ({c.bad_crc_commands} "
              f"bad CRC, {c.wrong_mode_machine} wrong mode_machine, {c.ignored_in_sport_mode} in sport mode), "
              f"{c.overruns} overruns; pelvis at ({c.final_base_pos_w[0]:.2f}, {c.final_base_pos_w[1]:.2f}, "
-             f"{c.final_base_pos_w[2]:.2f}) m, lowest {c.min_base_height_m:.2f} m")
+             f"{c.final_base_pos_w[2]:.2f}) m, lowest {c.min_base_height_m:.2f} m "
+             f"({c.min_base_height_controlled_m:.2f} m under position control)")
     if args.summary_json:
         Path(args.summary_json).write_text(json.dumps(dataclasses.asdict(c)))
     return 0

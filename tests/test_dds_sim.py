@@ -171,7 +171,7 @@ def test_runtime_drives_bat_sim_through_ramp_hold_run(bundle, tmp_path) -> None:
         ("PASSIVE", "RAMP", "start"), ("RAMP", "HOLD", "ramp done"), ("HOLD", "RUN", "run")]
     assert rt.stop_reason == "task complete"
     assert sim["bad_crc_commands"] == 0 and sim["wrong_mode_machine"] == 0 and sim["commands"] > 200
-    assert sim["min_base_height_m"] > 0.6, "the robot fell"
+    assert sim["min_base_height_controlled_m"] > 0.6, "the robot fell"
     assert sim["final_base_pos_w"][0] > 0.5, f"walked to x = {sim['final_base_pos_w'][0]:.2f} m"
     assert set(rows["segment"][rows["mode"] == 3]) == {0, 1}
 
@@ -232,3 +232,36 @@ def test_terminal_keys_press_remote_buttons() -> None:
         assert sim._band is None
     finally:
         sim.close()
+
+
+def test_cli_robot_g1_on_lo_matches_sim_mujoco(tmp_path) -> None:
+    """``bat-deploy --robot g1 --interface lo`` against ``bat-sim``, started by the simulated remote, has
+    the same per-segment success as ``bat-deploy --sim mujoco`` on the same task."""
+    task = tmp_path / "task.yaml"
+    task.write_text("name: dds-cli\nsegments:\n  - {kind: stand, duration_s: 1.5}\n"
+                    "  - {kind: walk, duration_s: 2.5, vx: 0.4}\n")
+    domain = 100 + os.getpid() % 100  # default port base (the CLI's): keep parallel runs apart by domain
+    common = ["--task", str(task), "--runs", str(tmp_path / "runs"), "--quiet", "--no-record"]
+    sim_json = tmp_path / "sim.json"
+    sim = subprocess.Popen([sys.executable, "-m", "sim2sim.dds_sim", "--domain", str(domain), "--elastic-band",
+                            "--remote-script", "start@1,A@4.5", "--duration", "40", "--summary-json",
+                            str(sim_json)], cwd=ROOT)
+    try:
+        robot = subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--robot", "g1", "--interface", "lo",
+                                "--domain", str(domain), "--summary", str(tmp_path / "robot.json"), *common],
+                               cwd=ROOT, capture_output=True, text=True, timeout=90)
+    finally:
+        sim.terminate()
+        sim.wait(timeout=20)
+    assert robot.returncode == 0, robot.stderr[-3000:]
+    mujoco = subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--sim", "mujoco", "--summary",
+                             str(tmp_path / "mujoco.json"), *common], cwd=ROOT, capture_output=True, text=True,
+                            timeout=90)
+    assert mujoco.returncode == 0, mujoco.stderr[-3000:]
+    over_dds = json.loads((tmp_path / "robot.json").read_text())
+    in_proc = json.loads((tmp_path / "mujoco.json").read_text())
+    assert over_dds["backend"] == f"g1-dds (lo, domain {domain})" and over_dds["stop_reason"] == "task complete"
+    assert [s["success"] for s in over_dds["segments"]] == [s["success"] for s in in_proc["segments"]]
+    assert all(s["success"] for s in over_dds["segments"])
+    ground_truth = json.loads(sim_json.read_text())
+    assert ground_truth["min_base_height_controlled_m"] > 0.6 and ground_truth["final_base_pos_w"][0] > 0.5
