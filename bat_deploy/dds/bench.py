@@ -13,7 +13,7 @@ Every function returns ``{"p50": us, "p99": us}`` (microseconds, per message) me
   echoes its tick -> the lowcmd arrives at the "robot" (no policy in between).
 
 :func:`dds_publish_scheme` compares publishing every control tick with a 500 Hz republisher thread;
-:func:`run_all` collects everything under the JSON keys above.
+:func:`run_all` (``bench_dds`` for ``bat-deploy bench``) collects everything under the JSON keys above.
 """
 
 from __future__ import annotations
@@ -269,6 +269,11 @@ def run_all(quick: bool = False) -> dict[str, Any]:
         "dds_state_to_cmd_us": dds_state_to_cmd_us(300 // k),
         "dds_publish_scheme": dds_publish_scheme(150 // k),
     }
+
+
+def bench_dds() -> dict[str, Any]:
+    """The ``dds`` section of ``bat-deploy bench`` (same figures as :func:`run_all`)."""
+    return run_all()
 
 
 if __name__ == "__main__":
