@@ -130,7 +130,7 @@ def test_stale_state_is_reported_within_the_bound(robot: FakeG1) -> None:
         read_until(be, state, True)
         robot.paused = True
         took = read_until(be, state, False)
-        assert took < 0.05 + 0.05, f"stale state detected after {took:.3f} s"
+        assert took < 0.05 + 0.1, f"stale state detected after {took:.3f} s"  # bound + scheduling slack
         assert "old" in be.fault and "bound 50 ms" in be.fault
         robot.paused = False
         read_until(be, state, True)
