@@ -282,6 +282,16 @@ def check_layout(spec: ControllerSpec, robot: JointTable, src: Path, where: str)
     return builder.sim_only_terms
 
 
+def check_action(spec: ControllerSpec, robot: JointTable, src: Path, where: str) -> None:
+    """The action decoding must fit the robot (driven joints exist, offset has one value per joint)."""
+    from bat_deploy.policy.action import ActionDecoder
+
+    try:
+        ActionDecoder(spec.action, robot, spec.source)
+    except ConfigError as exc:
+        raise ConfigError(src, f"{where}.spec.{exc.field}", exc.problem) from None
+
+
 def probe_finite(policy: OnnxPolicy, src: Path, where: str) -> None:
     """Run the graph once on zero inputs; every output must be finite (catches NaN/Inf weights)."""
     for buf in policy.inputs.values():
@@ -294,6 +304,32 @@ def probe_finite(policy: OnnxPolicy, src: Path, where: str) -> None:
         if not np.isfinite(out).all():
             raise ConfigError(src, f"{where}.onnx", f"{policy.path.name} output {name!r} is not finite on a zero "
                                                     "input (NaN/Inf weights?); expected finite outputs")
+
+
+def measure_clip_frames(policy: OnnxPolicy, output: str = "joint_pos") -> int | None:
+    """Frames of the motion clip baked into a graph with a ``time_step`` input: the first time step whose
+    reference output equals the clamped end of the clip, plus one (None when the graph has no such
+    output or does not clamp)."""
+    ts = [i.name for i in policy.spec.inputs if i.source == "time_step"]
+    if not ts or output not in policy.outputs:
+        return None
+
+    def at(t: float) -> np.ndarray:
+        policy.inputs[ts[0]].fill(t)
+        policy.run()
+        return policy.outputs[output].copy()
+
+    final = at(1e7)
+    lo, hi = 0, 1 << 22
+    if not np.array_equal(at(hi), final):
+        return None
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if np.array_equal(at(mid), final):
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo + 1
 
 
 def open_policy(path: Path, spec: ControllerSpec, src: Path, where: str) -> OnnxPolicy:
@@ -351,7 +387,12 @@ def load_controller(slot: str, e: Any, base: Path, src: Path, robot: JointTable)
     if spec.reference == "switcher" or spec.action is None:
         raise ConfigError(src, f"{where}.spec", f"spec '{spec.name}' is a switcher; expected a controller")
     policy = open_policy(opath, spec, src, where)
+    n_out = int(np.prod(spec.outputs[spec.action.output]))
+    if n_out != spec.action.dim:
+        raise ConfigError(src, f"{where}.spec.action.dim", f"is {spec.action.dim}; the action output "
+                                                           f"{spec.action.output!r} has {n_out} values")
     check_layout(spec, robot, src, where)
+    check_action(spec, robot, src, where)
     meta = policy.metadata
     check_joint_names(e, meta, robot, src, where, opath.name)
     kp, kd = entry_gains(e, meta, robot, src, where)
@@ -362,6 +403,10 @@ def load_controller(slot: str, e: Any, base: Path, src: Path, robot: JointTable)
     clip = e.get("clip_frames")
     if clip is not None and (isinstance(clip, bool) or not isinstance(clip, int) or clip < 1):
         raise ConfigError(src, f"{where}.clip_frames", f"is {clip!r}; expected a positive frame count")
+    measured = measure_clip_frames(policy)
+    if clip is not None and measured is not None and clip != measured:
+        raise ConfigError(src, f"{where}.clip_frames", f"is {clip}; the clip baked into {opath.name} has {measured} "
+                                                       "frames (its reference outputs clamp after that)")
     return ControllerEntry(slot, opath, spec, kp, kd, clip)
 
 

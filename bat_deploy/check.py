@@ -31,6 +31,7 @@ from bat_deploy.bundle import (
     entry_spec,
     load_bundle,
     load_switcher,
+    measure_clip_frames,
     open_policy,
     parse_header,
     read_manifest,
@@ -85,32 +86,6 @@ class Report:
     @property
     def problems(self) -> list[Finding]:
         return [f for f in self.findings if f.status == FAIL]
-
-
-def measure_clip_frames(policy: Any, output: str = "joint_pos") -> int | None:
-    """Frames of the motion clip baked into a graph with a ``time_step`` input: the first time step whose
-    reference output equals the clamped end of the clip, plus one (None when the graph has no such
-    output or does not clamp)."""
-    ts = [i.name for i in policy.spec.inputs if i.source == "time_step"]
-    if not ts or output not in policy.outputs:
-        return None
-
-    def at(t: float) -> np.ndarray:
-        policy.inputs[ts[0]].fill(t)
-        policy.run()
-        return policy.outputs[output].copy()
-
-    final = at(1e7)
-    lo, hi = 0, 1 << 22
-    if not np.array_equal(at(hi), final):
-        return None
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if np.array_equal(at(mid), final):
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo + 1
 
 
 def latency_us(policy: Any, runs: int) -> tuple[float, float]:

@@ -9,6 +9,7 @@ The ORDER OF TERMS IS THE ORDER WRITTEN IN THE SPEC — nothing is sorted behind
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -168,8 +169,8 @@ def _shape(v: Any, src: str, where: str) -> tuple[int, ...]:
 
 
 def _num(v: Any, src: str, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(src, where, f"is {v!r}; expected a number")
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ConfigError(src, where, f"is {v!r}; expected a finite number")
     return float(v)
 
 
@@ -250,6 +251,8 @@ def parse_controller_spec(d: Any, src: str | Path = "<spec>") -> ControllerSpec:
     groups_raw = _req(obs, "groups", src, "observation", list)
     groups = tuple(parse_group(g, src, f"observation.groups[{i}]") for i, g in enumerate(groups_raw))
     phase = _num(d.get("phase_period_s", 1.0), src, "phase_period_s")
+    if phase <= 0:
+        raise ConfigError(src, "phase_period_s", f"is {phase}; expected a positive gait period in seconds")
     if reference == "switcher" and d.get("action") is None:
         return ControllerSpec(name=name, reference=reference, inputs=tuple(inputs), outputs=outputs, groups=groups,
                               action=None, phase_period_s=phase, source=src)
@@ -270,6 +273,8 @@ def parse_controller_spec(d: Any, src: str | Path = "<spec>") -> ControllerSpec:
         raise ConfigError(src, "action.scale", f"has {len(scale)} values; expected 1 or {dim}")
     clip = act.get("clip")
     clip = None if clip is None else _num(clip, src, "action.clip")
+    if clip is not None and clip <= 0:
+        raise ConfigError(src, "action.clip", f"is {clip}; expected a positive number or null")
     offset_raw = act.get("offset", "default_pose")
     offset: str | tuple[float, ...]
     if offset_raw == "default_pose":

@@ -23,8 +23,15 @@ from typing import Any
 
 import numpy as np
 
-from bat_deploy.bundle import DEFAULT_MANIFEST, MANIFEST_NAME, check_layout, load_bundle, load_controller, resolve_file
-from bat_deploy.check import measure_clip_frames
+from bat_deploy.bundle import (
+    DEFAULT_MANIFEST,
+    MANIFEST_NAME,
+    check_layout,
+    load_bundle,
+    load_controller,
+    measure_clip_frames,
+    resolve_file,
+)
 from bat_deploy.contract import read_contract, verify_contract
 from bat_deploy.errors import ConfigError
 from bat_deploy.policy.onnx_runner import OnnxPolicy
