@@ -157,6 +157,9 @@ def plot_switching_timeline(run: RunData, path: Path) -> Path:
     ax.grid(alpha=0.3)
     _shade_controllers(ax_om, ticks, t, dt)
     ax_om.plot(t, ticks["omega"], color="#6a3d9a", lw=1.0)
+    if not np.isfinite(ticks["omega"]).any():
+        ax_om.text(0.5, 0.5, "Omega not computed in this run (decision mode without fusion)",
+                   transform=ax_om.transAxes, ha="center", va="center", fontsize=9, color="#555555")
     ax_om.set_ylim(-0.05, 1.05)
     ax_om.set_ylabel("Omega")
     ax_om.grid(alpha=0.3)
@@ -208,6 +211,7 @@ def plot_tick_latency(run: RunData, path: Path) -> Path:
 def plot_fault_timeline(run: RunData, path: Path) -> Path:
     """Modes, fault codes, fault events and cumulative overruns over time."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     ticks = run.ticks
     t0 = float(ticks["t"][0])
@@ -228,8 +232,13 @@ def plot_fault_timeline(run: RunData, path: Path) -> Path:
             ax_f.axvline(x, color="#c62828", ls=":", lw=1)
             ax_f.annotate(str(e.get("fault", e.get("name", "fault"))), (x, ax_f.get_ylim()[1] * 0.85),
                           xytext=(-4, 0), textcoords="offset points", ha="right", fontsize=8, color="#c62828")
+    if not codes[1:] and not any(e.get("kind") == "fault" for e in run.events):
+        ax_f.text(0.5, 0.5, "no faults", transform=ax_f.transAxes, ha="center", va="center", fontsize=11,
+                  color="#2e7d32")
     ax_f.grid(alpha=0.3)
     ax_o.plot(t, ticks["overruns"], color="#ef6c00")
+    ax_o.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax_o.set_ylim(bottom=-0.05 * max(1, int(ticks["overruns"][-1])), top=max(1, int(ticks["overruns"][-1])) * 1.1)
     ax_o.set_ylabel("overruns")
     ax_o.set_xlabel("time since first record (s)")
     ax_o.grid(alpha=0.3)

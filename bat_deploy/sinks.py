@@ -142,6 +142,7 @@ class RingSink:
         self._events_pushed = 0
         self._events_taken = 0
         self._meta: dict[str, Any] | None = None
+        self._handled_upto = 0
         self._period_s = period_s
         self._lossless = lossless
         self._wake = threading.Event()
@@ -189,6 +190,11 @@ class RingSink:
 
     # --- drain side ----------------------------------------------------------------------------------
     @property
+    def ticks_pending(self) -> int:
+        """Records pushed but not yet handled (written/published) by the drain thread."""
+        return self.ring.written - self._handled_upto
+
+    @property
     def ticks_dropped(self) -> int:
         """Records the drain thread never saw (ring overrun)."""
         return self._reader.dropped
@@ -207,6 +213,7 @@ class RingSink:
         if len(batch):
             self.handle_ticks(batch)
             yield_gil()
+        self._handled_upto = self._reader.next_index
         while self._events:
             event = self._events.popleft()
             self._events_taken += 1

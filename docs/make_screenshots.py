@@ -4,13 +4,17 @@
 
 The monitor frame is the real view rendered from a real ``TelemetryClient`` connected over loopback zenoh
 to a ``TelemetrySink`` fed by the synthetic 50 Hz producer; rich's styled lines are drawn into a PNG with
-Pillow (DejaVu Sans Mono). The report plots come from ``bat_deploy.report`` on a 60 s synthetic record
-with a fault near the end, cut short by stopping the writer without closing it (as a crash would).
+Pillow (DejaVu Sans Mono). ``docs/report/`` holds ``bat_deploy.report`` plots of a 60 s synthetic record
+with a fault near the end, left unclosed (no summary/footer, as after a crash); ``docs/report_sim/`` those
+of a real run: the default task in lockstep MuJoCo through ``bat-deploy --sim mujoco``.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -100,8 +104,21 @@ def report_screenshots(out: Path) -> dict[str, str]:
         for e in producer.fill(r, i, i * 0.02):
             rec.on_event(e)
         rec.on_tick(r)
-    time.sleep(1.0)  # drained and flushed, but never closed: no summary, no footer
+    while rec.ticks_pending:
+        time.sleep(0.05)
+    time.sleep(1.0)  # drained and flushed, but never closed: no summary, no footer (as after a SIGKILL)
     summary = report(tmp / "run.mcap", out)
+    shutil.rmtree(tmp, ignore_errors=True)
+    return summary["plots"]
+
+
+def sim_report_screenshots(out: Path) -> dict[str, str]:
+    """Report plots of a real run: the default task in lockstep MuJoCo through ``bat-deploy --sim mujoco``."""
+    tmp = Path(tempfile.mkdtemp())
+    env = dict(os.environ, PYTHONPATH=str(DOCS.parent))
+    subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--sim", "mujoco", "--runs", str(tmp), "--quiet"],
+                   check=True, env=env, stdout=subprocess.DEVNULL)
+    summary = report(next(tmp.glob("*/run.mcap")), out)
     shutil.rmtree(tmp, ignore_errors=True)
     return summary["plots"]
 
@@ -109,3 +126,4 @@ def report_screenshots(out: Path) -> dict[str, str]:
 if __name__ == "__main__":
     print(monitor_screenshot(DOCS / "monitor.png"))
     print(report_screenshots(DOCS / "report"))
+    print(sim_report_screenshots(DOCS / "report_sim"))

@@ -312,3 +312,19 @@ def test_busy_port_is_a_clear_error(make_link, endpoint) -> None:
     make_link()
     with pytest.raises(ConfigError, match="cannot open the zenoh session"):
         OperatorLink(TelemetryConfig(endpoint=endpoint), 29, OperatorInputs())
+
+
+def test_shipped_network_examples_validate(tmp_path: Path) -> None:
+    docs = Path(__file__).resolve().parents[1] / "docs" / "zenoh"
+    text = (docs / "robot_lan.json5").read_text()
+    robot = tmp_path / "robot_lan.json5"
+    robot.write_text(text.replace("/etc/bat-deploy/operators.txt", str(_dict_file(tmp_path))))
+    zcfg, info = robot_session_config(TelemetryConfig(zenoh_config=robot, commands_enabled=True))
+    assert info.networked and info.authenticated and info.endpoints == ("tcp/192.168.123.164:7450",)
+    assert json.loads(zcfg.get_json("access_control"))["enabled"]
+    _, tls = robot_session_config(TelemetryConfig(zenoh_config=docs / "robot_lan_tls.json5",
+                                                  commands_enabled=True))
+    assert tls.networked and tls.authenticated
+    laptop = client_session_config(config_file=docs / "laptop.json5")
+    assert json.loads(laptop.get_json("mode")) == "client"
+    assert laptop.get_json("scouting/multicast/enabled") == "false"
