@@ -13,6 +13,7 @@ a motion graph's clip length, the switcher section, and per-model inference late
 from __future__ import annotations
 
 import contextlib
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -353,7 +354,8 @@ def check_main(bundle: str | None, robot: str | None, *, console: Any = None, ru
     from rich.markup import escape
     from rich.table import Table
 
-    console = console or Console()
+    if console is None:  # piped or captured output gets a table wide enough not to wrap
+        console = Console() if sys.stdout.isatty() else Console(width=160)
     label, report = check_bundle(bundle, robot, runs)
     style = {OK: "green", WARN: "yellow", FAIL: "bold red"}
     t = Table(title=f"bat-deploy check {label}" + (f" --robot {robot}" if robot else ""), show_lines=False)
