@@ -6,22 +6,18 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import pytest
-
-pytest.importorskip("mujoco")
-
-from bat_deploy.bundle import load_bundle  # noqa: E402
-from bat_deploy.operator_input import OperatorInputs  # noqa: E402
-from bat_deploy.recording.mcap_recorder import McapRecorder  # noqa: E402
-from bat_deploy.recording.reader import read_run  # noqa: E402
-from bat_deploy.runtime import RunConfig, Runtime, ScriptedOperator  # noqa: E402
-from bat_deploy.safety import DAMP, FAULT_CODE, RUN  # noqa: E402
-from bat_deploy.tasks import load_task  # noqa: E402
-from bat_deploy.telemetry.client import TelemetryClient  # noqa: E402
-from bat_deploy.telemetry.config import TelemetryConfig, free_loopback_endpoint  # noqa: E402
-from bat_deploy.telemetry.operator_link import OperatorLink  # noqa: E402
-from sim2sim.mujoco_backend import MujocoBackend  # noqa: E402
-from sim2sim.physics import ElasticBand  # noqa: E402
+from bat_deploy.bundle import load_bundle
+from bat_deploy.operator_input import OperatorInputs
+from bat_deploy.recording.mcap_recorder import McapRecorder
+from bat_deploy.recording.reader import read_run
+from bat_deploy.runtime import RunConfig, Runtime, ScriptedOperator
+from bat_deploy.safety import DAMP, FAULT_CODE, RUN
+from bat_deploy.tasks import load_task
+from bat_deploy.telemetry.client import TelemetryClient
+from bat_deploy.telemetry.config import TelemetryConfig, free_loopback_endpoint
+from bat_deploy.telemetry.operator_link import OperatorLink
+from sim2sim.mujoco_backend import MujocoBackend
+from sim2sim.physics import ElasticBand
 
 
 def test_zenoh_estop_damps_a_sim_run_within_one_tick(tmp_path: Path) -> None:
