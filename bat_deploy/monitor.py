@@ -125,6 +125,10 @@ def _events_panel(s: MonitorSnapshot) -> Panel:
             body, style = str(e.get("fault", e.get("name", ""))), "bold bright_red"
         elif kind == "switch":
             body, style = f"{e.get('from')} -> {e.get('to')}", "dark_orange"
+        elif kind == "run_start":
+            meta = e.get("meta") or {}
+            body = "  ".join(f"{k} {meta[k]}" for k in ("bundle", "task", "backend") if k in meta)
+            style = "bold white"
         elif kind == "command":
             ok = e.get("accepted")
             body = f"{e.get('name')} {'accepted' if ok else 'REFUSED: ' + str(e.get('reason', ''))}"

@@ -151,6 +151,10 @@ def test_ctrl_c_closes_the_record_cleanly(tmp_path: Path) -> None:
 def test_unreadable_paths_are_clear_errors(tmp_path: Path) -> None:
     from bat_deploy.errors import ConfigError
 
+    (tmp_path / "taken.mcap").write_bytes(b"")
+    with pytest.raises(ConfigError, match="already exists"):
+        McapRecorder(tmp_path / "taken.mcap", 29)
+
     with pytest.raises(ConfigError, match="not found"):
         read_run(tmp_path / "missing.mcap")
     bogus = tmp_path / "bogus.mcap"

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from bat_deploy.errors import ConfigError
 from bat_deploy.recording.channels import (
     DECISION_SCHEMA,
     DECISIONS_TOPIC,
@@ -62,7 +63,11 @@ class McapRecorder(RingSink):
         super().__init__(tick_dtype(num_joints), period_s, capacity, name="mcap-recorder", lossless=lossless)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "xb")  # noqa: SIM115 - owned until handle_close
+        try:
+            self._file = open(self.path, "xb")  # noqa: SIM115 - owned until handle_close
+        except FileExistsError:
+            raise ConfigError(self.path, "", "a record already exists here; expected a new file per run "
+                              "(see default_run_path)") from None
         self._writer = Writer(self._file, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="bat-deploy")
         dtype = self.ring.dtype
