@@ -14,6 +14,8 @@ import zenoh
 
 from bat_deploy.errors import ConfigError
 from bat_deploy.operator_input import OperatorInputs
+from bat_deploy.recording.mcap_recorder import McapRecorder
+from bat_deploy.recording.reader import read_run
 from bat_deploy.telemetry.client import TelemetryClient
 from bat_deploy.telemetry.config import (
     TelemetryConfig,
@@ -141,8 +143,11 @@ def test_estop_over_zenoh_is_in_the_very_next_poll_and_latched(make_link, client
     assert req.reset and not req.estop and not (req.start or req.run)  # reset never restarts motion
 
 
-def test_commands_refused_when_not_enabled(make_link, client) -> None:
+def test_commands_refused_when_not_enabled(make_link, client, tmp_path: Path) -> None:
     link, inputs = make_link()
+    recorder = McapRecorder(tmp_path / "run.mcap", 29)
+    recorder.on_start({})
+    link.commands.event_sinks.append(recorder)  # acks also go into the record
     assert client.wait_connected(5.0)
     for name, value in (("start", None), ("run", None), ("cmd_vel", [0.5, 0.0, 0.0]), ("task", "dance")):
         client.send_command(name, value)
@@ -152,6 +157,9 @@ def test_commands_refused_when_not_enabled(make_link, client) -> None:
     assert wait_until(lambda: any(e.get("kind") == "command" for e in client.model.snapshot().events))
     ack = next(e for e in client.model.snapshot().events if e.get("kind") == "command")
     assert ack["accepted"] is False and "not enabled" in ack["reason"]
+    recorder.close()
+    recorded = [e for e in read_run(tmp_path / "run.mcap").events if e["kind"] == "command"]
+    assert recorded and all(not e["accepted"] for e in recorded)
 
 
 def test_enabled_commands_reach_poll(make_link, client) -> None:

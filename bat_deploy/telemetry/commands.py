@@ -24,6 +24,7 @@ import time
 import zenoh
 
 from bat_deploy.operator_input import InputSource
+from bat_deploy.sinks import RingSink
 from bat_deploy.telemetry.codec import to_json
 from bat_deploy.telemetry.keys import COMMANDS
 from bat_deploy.telemetry.link import RobotLink
@@ -67,6 +68,11 @@ class ZenohCommands:
         source: The zenoh input source, e.g.
             ``inputs.source("zenoh", cmd_vel_timeout_s=config.cmd_vel_timeout_s)``.
         max_acks_per_s: Rate limit of acknowledgement events.
+
+    Attributes:
+        event_sinks: Sinks that also receive every acknowledgement (e.g. the ``McapRecorder``, so the
+            record shows who commanded what); their ``on_event`` is called from zenoh's thread, which
+            ``RingSink`` allows (its event queue is thread-safe).
     """
 
     def __init__(self, link: RobotLink, source: InputSource, max_acks_per_s: float = 20.0) -> None:
@@ -78,6 +84,7 @@ class ZenohCommands:
         self.accepted = 0
         self.refused = 0
         self._lock = threading.Lock()
+        self.event_sinks: list[RingSink] = []
         self._ack_interval = 1.0 / max_acks_per_s
         self._next_ack = 0.0
         s = link.session
@@ -119,8 +126,11 @@ class ZenohCommands:
             if ack:
                 self._next_ack = now + self._ack_interval
         if ack:
-            self._ack_pub.put(to_json({"stamp_monotonic_s": now, "kind": "command", "name": name,
-                                       "accepted": not reason, "reason": reason}))
+            event = {"stamp_monotonic_s": now, "kind": "command", "name": name, "accepted": not reason,
+                     "reason": reason}
+            self._ack_pub.put(to_json(event))
+            for sink in self.event_sinks:
+                sink.on_event(event)
 
     def close(self) -> None:
         """Stop receiving (before the link closes)."""
