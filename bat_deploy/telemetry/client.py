@@ -105,6 +105,18 @@ class MonitorModel:
         self._last_active = -1
         self._step = 1 << 62
 
+    def _new_run(self) -> None:
+        """Forget the previous run's statistics (lock held)."""
+        old = self._snap
+        self._snap = MonitorSnapshot(alive=old.alive, connected=old.connected)
+        self._totals.fill(np.nan)
+        self._n_totals = 0
+        self._counts[:] = 0
+        self._events.clear()
+        self._faults.clear()
+        self._last_active = -1
+        self._step = 1 << 62
+
     def set_link(self, *, connected: bool | None = None, alive: bool | None = None) -> None:
         with self._lock:
             if connected is not None:
@@ -162,14 +174,18 @@ class MonitorModel:
             self._events.clear()
             self._faults.clear()
         for e in [*(e for e in events if e not in live), *live]:
-            self.add_event(e)
+            self.add_event(e, live=False)
 
-    def add_event(self, event: dict[str, Any]) -> None:
+    def add_event(self, event: dict[str, Any], live: bool = True) -> None:
+        """Fold one event in; a live ``run_start`` (the runtime started a new run) also clears the
+        per-run statistics (latency, counters, faults)."""
         with self._lock:
             if event.get("kind") == "decision":
                 self._snap.decision = event
                 return
             if event.get("kind") == "run_start" and isinstance(event.get("meta"), dict):
+                if live:
+                    self._new_run()
                 self._snap.meta = event["meta"]
             self._events.append(event)
             if event.get("kind") == "fault":
