@@ -278,3 +278,23 @@ def test_checkpoint_arch_mismatch_names_the_widths(tmp_path, capsys):
     code = bat_export(["controller", "--spec", "holosoma_loco", "--out", str(tmp_path / "b"), "--checkpoint",
                        str(tmp_path / "ckpt.pt")])
     assert code != 0 and not (tmp_path / "b" / MANIFEST_NAME).exists()
+
+
+def test_humanoidverse_style_checkpoint_with_running_stats(tmp_path, capsys):
+    torch.manual_seed(4)
+    actor = mlp(100, 29, (64, 32))
+    sd = {f"actor_module.module.{k}": v for k, v in actor.state_dict().items()}
+    mean, var = torch.randn(100), torch.rand(100) + 0.2
+    ckpt = {"actor_model_state_dict": sd, "critic_model_state_dict": {"critic_module.module.0.weight": torch.ones(1)},
+            "obs_normalizer": {"running_mean": mean, "running_var": var, "count": torch.tensor(7.0)}}
+    torch.save(ckpt, tmp_path / "hv.pt")
+    out = tmp_path / "b"
+    assert bat_export(["controller", "--spec", "holosoma_loco", "--out", str(out), "--checkpoint",
+                       str(tmp_path / "hv.pt"), "--samples", "20"]) == 0
+    assert "running_mean_std, eps 1e-05" in capsys.readouterr().out
+    pol = OnnxPolicy(out / "pi_d.onnx", builtin_spec("holosoma_loco"))
+    x = np.random.default_rng(5).normal(0, 2, 100).astype(np.float32)
+    pol.inputs["actor_obs"][:] = x
+    pol.run()
+    want = actor((torch.from_numpy(x) - mean) / torch.sqrt(var + 1e-5)).detach().numpy()
+    np.testing.assert_allclose(pol.outputs["action"].reshape(-1), want, atol=1e-5)
