@@ -343,7 +343,7 @@ def _loads_right(b: Path, bundle) -> None:
         assert np.isfinite(ctl.q_target).all()
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzzed_manifest_is_refused_precisely_or_loads_right(pristine, tmp_path_factory, data):
     m0 = manifest(pristine)

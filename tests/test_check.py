@@ -124,3 +124,20 @@ def test_switcher_sim_only_state_fails_for_the_robot(folder, tmp_path):
     code, out = run_check(b)
     assert code == 1 and "switcher.fusion.calibration.sha256" in out and "not valid JSON" in out
     assert sha256_of(cal) not in (b / MANIFEST_NAME).read_text()
+
+
+def test_runtime_side_never_imports_torch_or_onnx():
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from bat_deploy.check import check_bundle\n"
+            "from bat_deploy.bundle import load_bundle\n"
+            "import export.import_onnx, export.cli\n"
+            "label, report = check_bundle(None, 'g1', runs=5)\n"
+            "load_bundle(None)\n"
+            "assert not report.problems, report.problems\n"
+            "bad = [m for m in ('torch', 'onnx') if m in sys.modules]\n"
+            "assert not bad, bad\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr

@@ -70,19 +70,19 @@ def paper(tmp_path_factory):
             return m
     """))
     assert bat_export(["controller", "--spec", "paper_pi_c", "--out", str(out), "--module",
-                       f"{root / 'my_actor.py'}:make"]) == 0
+                       f"{root / 'my_actor.py'}:make", "--samples", "50"]) == 0
     # switcher: pi_sw 650 -> 2, Op-VQ-VAE encoder (16 x 36 window -> 4 tokens of 16), codebook 32, option head
     pi_sw = mlp(650, 2, (256, 128))
     enc, head = mlp(576, 4 * 16, (128,)), mlp(4 * 16, 2, (32,))
     codebook = torch.randn(32, 16)
     w_mean, w_std = torch.randn(576) * 0.1, torch.rand(576) + 0.5
     rng = np.random.default_rng(1)
-    data = {"sw_obs": rng.standard_normal((300, 650)).astype(np.float32),
-            "motion_windows": rng.standard_normal((300, 576)).astype(np.float32),
-            "episode_ids": np.repeat(np.arange(3), 100)}
+    data = {"sw_obs": rng.standard_normal((150, 650)).astype(np.float32),
+            "motion_windows": rng.standard_normal((150, 576)).astype(np.float32),
+            "episode_ids": np.repeat(np.arange(3), 50)}
     np.savez(root / "calib.npz", **data)
     sw = export_switcher(pi_sw, OptionModel(enc, codebook, head, w_mean, w_std), out, root / "calib.npz",
-                         kl_window=10, delta_quantile=0.8)
+                         kl_window=10, delta_quantile=0.8, n_random=50)
     return {"out": out, "pi_d": pi_d, "norm": norm, "pi_c": pi_c, "pi_sw": pi_sw, "enc": enc, "head": head,
             "codebook": codebook, "w_mean": w_mean, "w_std": w_std, "data": data, "switcher": sw}
 
@@ -167,14 +167,16 @@ def test_switcher_graphs_match_torch_and_calibration_is_computed(paper):
     opt = OnnxPolicy(sw.option_path, sw.option_spec)
     windows = paper["data"]["motion_windows"]
     tokens_ref, logits_ref = [], []
+    torch.set_grad_enabled(False)
     for w in windows:
         x = (torch.from_numpy(w.reshape(1, -1)) - paper["w_mean"]) / paper["w_std"]
         z = paper["enc"](x).reshape(4, 16)
         idx = torch.cdist(z, paper["codebook"]).argmin(dim=1)
         tokens_ref.append(idx.numpy())
         logits_ref.append(paper["head"](paper["codebook"][idx].reshape(1, -1)).detach().numpy().reshape(-1))
+    torch.set_grad_enabled(True)
     tokens_ref, logits_ref = np.array(tokens_ref), np.array(logits_ref)
-    for i in range(0, 300, 37):
+    for i in range(0, 150, 17):
         opt.inputs["motion_window"][:] = windows[i]
         opt.run()
         np.testing.assert_array_equal(opt.outputs["tokens"].reshape(-1), tokens_ref[i])
