@@ -109,6 +109,9 @@ def _controller(a: argparse.Namespace) -> int:
     if normalizer is not None:
         print(f"normalizer folded into the graph: {normalizer.kind}, eps {normalizer.eps:g}, count {normalizer.count}")
     print(f"wrote {r.onnx} and {r.manifest}")
+    if r.load_error:
+        print(f"the slot was written, but the bundle does not load yet: {r.load_error}", file=sys.stderr)
+        return 2
     if not r.complete:
         print("bundle is not complete yet: export the other controller slot into the same folder "
               "(bat-export controller --slot ... or bat-export import-onnx ...)")

@@ -40,6 +40,8 @@ class ExportResult:
     onnx: Path
     report: ParityReport
     complete: bool
+    load_error: str | None = None
+    """Why the complete bundle does not load yet (e.g. the other slot's entry is broken), or None."""
 
 
 def default_slot(reference: str) -> str:
@@ -89,6 +91,10 @@ def export_controller(actor: torch.nn.Module, spec_ref: str, out_dir: Path, *, s
                                  {"controllers": {slot: entry}, "reports": [file_ref(rep_path)]}, robot=table.robot)
     m = load_yaml(manifest)
     complete = set(m.get("controllers", {})) >= {"pi_d", "pi_c"}
+    load_error = None
     if complete:
-        load_bundle(out_dir)
-    return ExportResult(manifest, out_dir / f"{slot}.onnx", report, complete)
+        try:
+            load_bundle(out_dir)
+        except ConfigError as exc:
+            load_error = str(exc)
+    return ExportResult(manifest, out_dir / f"{slot}.onnx", report, complete, load_error)
