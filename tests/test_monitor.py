@@ -105,10 +105,9 @@ def test_a_new_run_starts_fresh_statistics() -> None:
     m = MonitorModel()
     m.add_ticks(_batch([100, 101], [0, 0], [30_000, 400]))
     m.add_event({"kind": "fault", "fault": "stale_state"})
-    m.add_event({"kind": "run_start", "meta": {"task": "second"}}, live=False)  # history: no reset
+    m.add_event({"kind": "run_start", "meta": {"task": "second"}})  # may arrive before or after ticks
     assert m.snapshot().ticks_received == 2
-    m.add_event({"kind": "run_start", "meta": {"task": "second"}})  # the runtime restarted
-    m.add_ticks(_batch([0, 1], [1, 1], [300, 300]))
+    m.add_ticks(_batch([0, 1], [1, 1], [300, 300]))  # ticks went back: the runtime restarted
     s = m.snapshot()
     assert s.ticks_received == 2 and s.ticks_missing == 0 and s.latency_counts[-1] == 0
     assert s.meta == {"task": "second"} and not s.faults

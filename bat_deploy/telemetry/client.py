@@ -106,9 +106,9 @@ class MonitorModel:
         self._step = 1 << 62
 
     def _new_run(self) -> None:
-        """Forget the previous run's statistics (lock held)."""
+        """Forget the previous run's statistics (lock held): the runtime restarted (ticks went back)."""
         old = self._snap
-        self._snap = MonitorSnapshot(alive=old.alive, connected=old.connected)
+        self._snap = MonitorSnapshot(alive=old.alive, connected=old.connected, meta=old.meta)
         self._totals.fill(np.nan)
         self._n_totals = 0
         self._counts[:] = 0
@@ -133,6 +133,8 @@ class MonitorModel:
         now = self.clock()
         totals = batch["stage_us"][:, _TOTAL].astype(np.float64)
         with self._lock:
+            if self._snap.tick >= 0 and int(batch["tick"][0]) < self._snap.tick:
+                self._new_run()
             s = self._snap
             ticks = batch["tick"].astype(np.int64)
             steps = np.diff(np.concatenate(([s.tick], ticks)) if s.tick >= 0 else ticks)
@@ -174,18 +176,15 @@ class MonitorModel:
             self._events.clear()
             self._faults.clear()
         for e in [*(e for e in events if e not in live), *live]:
-            self.add_event(e, live=False)
+            self.add_event(e)
 
-    def add_event(self, event: dict[str, Any], live: bool = True) -> None:
-        """Fold one event in; a live ``run_start`` (the runtime started a new run) also clears the
-        per-run statistics (latency, counters, faults)."""
+    def add_event(self, event: dict[str, Any]) -> None:
+        """Fold one event in (``run_start`` carries the run metadata)."""
         with self._lock:
             if event.get("kind") == "decision":
                 self._snap.decision = event
                 return
             if event.get("kind") == "run_start" and isinstance(event.get("meta"), dict):
-                if live:
-                    self._new_run()
                 self._snap.meta = event["meta"]
             self._events.append(event)
             if event.get("kind") == "fault":
