@@ -90,10 +90,14 @@ def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
             TimeRemainingColumn())
     with Progress(*cols, console=con, transient=False) as prog:
         bars = {m: prog.add_task(m, total=sum(j.mode == m for j in jobs)) for m in modes}
-        for job, res in stream:
+        for k, (job, res) in enumerate(stream, start=1):
             results[job.mode].append(res)
             ok = "ok" if res["success"] else "fail"
             prog.update(bars[job.mode], advance=1, description=f"{job.mode} ({res['sequence']} {ok})")
+            if not con.is_terminal:  # a log file: one line per finished run instead of live bars
+                done = " (resumed)" if res.get("resumed") else ""
+                con.print(f"[{k}/{len(jobs)}] {job.mode} {res['sequence']} {ok}{done} "
+                          f"at {time.perf_counter() - t0:.0f} s", highlight=False)
     for m in modes:
         results[m].sort(key=lambda r: r["sequence"])
     agg = {m: aggregate(results[m]) for m in modes}

@@ -112,7 +112,8 @@ def run_metrics(out: Any, crit: SuccessCriteria) -> dict[str, Any]:
         "pushes": len(out.pushes), "pushes_survived": int(sum(survived)),
         "push_log": [{**p, "survived": s} for p, s in zip(out.pushes, survived, strict=True)],
         "falls": out.falls, "completed": out.completed, "stop_reason": out.stop_reason, "sim_s": out.sim_s,
-        "segments": [{"kind": k, **s} for k, s in zip(out.seg_kinds, segs, strict=True)],
+        "segments": [{"kind": k, "start_s": round(t0, 3), "end_s": round(t1, 3), **s}
+                     for k, t0, t1, s in zip(out.seg_kinds, out.seg_start_s, out.seg_end_s, segs, strict=True)],
         "timeline": _timeline(a),
     }
 
