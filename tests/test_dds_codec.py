@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bat_deploy.dds.codec import (
@@ -53,7 +53,7 @@ def f32s(values: list[float]) -> np.ndarray:
 
 
 @pytest.mark.filterwarnings("ignore:invalid value encountered in cast")  # random remote bytes hold NaNs
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(lowstate)
 def test_decode_equals_idl_fields(msg: LowState_) -> None:
     raw = with_crc(msg).serialize()
@@ -76,7 +76,7 @@ def test_decode_equals_idl_fields(msg: LowState_) -> None:
     assert bytes(dec.remote_bytes()) == remote
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(lowstate)
 def test_lowstate_crc_matches_idl_c_layout_and_rejects_corruption(msg: LowState_) -> None:
     raw = bytearray(with_crc(msg).serialize())
@@ -89,7 +89,7 @@ def test_lowstate_crc_matches_idl_c_layout_and_rejects_corruption(msg: LowState_
     assert dec.load(raw) and not dec.crc_ok()
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(lowstate)
 def test_lowstate_encoder_is_byte_identical_to_idl(msg: LowState_) -> None:
     # The simulator's encoder covers what a simulator knows; the other fields stay zero.
@@ -111,7 +111,7 @@ def test_lowstate_encoder_is_byte_identical_to_idl(msg: LowState_) -> None:
 commands = st.tuples(vec(N), vec(N), vec(N), vec(N), vec(N), st.booleans(), st.integers(0, 1), u8)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(commands)
 def test_encode_is_byte_identical_to_idl(args: tuple) -> None:
     q, dq, kp, kd, tau, enable, mode_pr, mode_machine = args
@@ -133,7 +133,7 @@ lowcmd = st.builds(LowCmd_, mode_pr=u8, mode_machine=u8,
                    reserve=vec(4, u32))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(lowcmd)
 def test_lowcmd_decoder_equals_idl_fields(msg: LowCmd_) -> None:
     raw = bytearray(with_crc(msg).serialize())

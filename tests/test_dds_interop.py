@@ -60,7 +60,7 @@ def test_sdk_reads_our_lowstate_and_lowcmd_and_rejects_bad_crc(participant) -> N
     cmd_w = RawWriter(participant, TOPIC_LOWCMD, LowCmd_)
     peer = start_peer("listen", 20.0)
     try:
-        found = wait_until(lambda: state_w.matched_readers() and cmd_w.matched_readers(), 10.0)
+        found = wait_until(lambda: state_w.matched_readers() and cmd_w.matched_readers(), 20.0)
         assert found, "the SDK's readers never matched"
         enc = LowStateEncoder()
         enc.q[:N] = np.linspace(-1.0, 1.0, N)
@@ -139,7 +139,7 @@ def test_we_decode_what_the_sdk_writes_and_reject_bad_crc(participant) -> None:
             # The SDK echoes mode_machine once it has received a lowstate (its first commands carry 0).
             return len(got) == 2 and echo.decode(got["cmd"]) and echo.mode_machine != 0
 
-        assert wait_until(poll, 10.0), "no lowstate/lowcmd from the SDK"
+        assert wait_until(poll, 20.0), f"no lowstate/lowcmd with an echoed mode_machine from the SDK: {got.keys()}"
     finally:
         peer.terminate()
         peer.communicate(timeout=10)

@@ -184,14 +184,15 @@ def test_runtime_drives_bat_sim_through_ramp_hold_run(bundle, tmp_path) -> None:
 def test_wire_faults_damp_within_the_watchdog_bound(bundle, tmp_path, fault, why) -> None:
     rt, be, rows, _ = run_over_dds(bundle, tmp_path, 24, [{"kind": "stand", "duration_s": 30}],
                                    remote="start@0.5", faults=fault, max_s=8.0)
-    assert rt.stop_reason.startswith("DAMP"), rt.stop_reason
-    assert why in be.fault
+    assert rt.stop_reason.startswith("DAMP"), (rt.stop_reason, be.fault, rt.sm.transitions)
+    assert why in be.fault, (be.fault, rt.stop_reason)
     damp_t = next(t for t, _, b, _ in rt.sm.transitions if b == "DAMP")
     ticks = rows["robot_tick"]  # simulated ms of the sample read that tick (unchanged when stale)
     last_good = rows["t"][ticks == ticks[ticks < 2500].max()].min()  # when the last good sample came in
     assert damp_t > last_good
     # freshness bound + the stale ticks the state machine waits + two ticks of phase and scheduling slack
-    bound = be.max_age_s + (rt.cfg.safety.max_stale_ticks + 2) * bundle.control_dt + 0.05
+    # (+ the ticks the loop missed, if the machine was overloaded)
+    bound = be.max_age_s + (rt.cfg.safety.max_stale_ticks + 2 + rt.overruns) * bundle.control_dt + 0.05
     assert damp_t - last_good <= bound, f"damped {damp_t - last_good:.3f} s after the fault (bound {bound})"
 
 

@@ -96,7 +96,9 @@ class G1DdsBackend:
         domain: DDS domain id (0 on the robot, 1 for the simulator on ``lo``).
         joint_table: Joint table; ``motor_index`` maps joints to DDS motor slots.
         mode_pr: ``mode_pr`` to command (0 PR, 1 AB).
-        max_age_s: A lowstate older than this is stale (s).
+        max_age_s: A lowstate older than this is stale (s). 0.1 s = 50 missed samples at 500 Hz; with
+            the runtime's stale-tick count on top the robot damps ~0.2 s after the last good sample
+            (holosoma damps after 0.5 s, unitree_rl_lab times out after 1 s).
         bad_crc_limit: This many consecutive bad-CRC lowstate samples make ``read`` fail.
         connect_timeout_s: How long ``connect`` waits for the first lowstate (s).
         other_writer_window_s: How long ``connect`` watches ``rt/lowcmd`` for another publisher (s).
@@ -116,7 +118,7 @@ class G1DdsBackend:
     """
 
     def __init__(self, interface: str, domain: int, joint_table: JointTable, *, mode_pr: int = MODE_PR,
-                 max_age_s: float = 0.05, bad_crc_limit: int = 10, connect_timeout_s: float = 5.0,
+                 max_age_s: float = 0.1, bad_crc_limit: int = 10, connect_timeout_s: float = 5.0,
                  other_writer_window_s: float = 0.3, damp_kd: float | None = None,
                  republish_hz: float | None = None, release_sport_mode: bool = False,
                  port_base: int = DEFAULT_PORT_BASE, log: Callable[[str], None] | None = None) -> None:
