@@ -15,6 +15,11 @@ key                        direction  payload
 ``bat/<r>/info/events``    query      JSON: list of the latest events (newest last)
 ``bat/<r>/cmd/<name>``     -> robot   operator commands, see ``COMMANDS``
 =========================  =========  ==========================================================
+
+A decision event (``RunSink.on_event`` from the loop, every switcher decision, 5 Hz) is expected as
+``{"t": s, "kind": "decision", "tick": n, "omega": float|None, "signals": [pi_sw_entropy, token_kl,
+option_entropy], "source": "pi_sw"|"p_phi", "choice": "pi_d"|"pi_c", "gated": bool}``; the monitor shows
+``choice``, ``source`` and ``gated``, the recorder writes it to ``/bat/decisions``.
 """
 
 from __future__ import annotations
