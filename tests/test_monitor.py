@@ -89,11 +89,11 @@ def test_estop_key_reaches_the_runtime_poll() -> None:
 def test_bat_monitor_once_renders_a_live_run(capsys) -> None:
     ep = free_loopback_endpoint()
     link = OperatorLink(TelemetryConfig(endpoint=ep), 29, OperatorInputs())
-    producer = threading.Thread(target=run_paced, args=([link.sink], 125),
+    producer = threading.Thread(target=run_paced, args=([link.sink], 150),
                                 kwargs={"producer": SyntheticRun()})
     producer.start()
     try:
-        assert main(["--endpoint", ep, "--once", "2.0"]) == 0
+        assert main(["--endpoint", ep, "--once", "2.5"]) == 0  # RUN from t = 1.8 s
     finally:
         producer.join()
         link.close()
