@@ -4,7 +4,6 @@ and every wire fault makes ``read`` fail with a reason."""
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 
@@ -13,6 +12,7 @@ import pytest
 
 from bat_deploy.backend import RobotBackend
 from bat_deploy.dds.codec import LowCmdDecoder, LowCmdEncoder, LowStateEncoder
+from bat_deploy.dds.config import private_port_base
 from bat_deploy.dds.g1_backend import G1DdsBackend
 from bat_deploy.dds.transport import RawReader, RawWriter, close_participant, open_participant
 from bat_deploy.dds.unitree_hg import TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_
@@ -20,7 +20,7 @@ from bat_deploy.errors import FaultError
 from bat_deploy.state import RobotCommand, RobotState
 from robot_configs.g1_29dof import G1_29DOF
 
-PORT_BASE = 20000 + 50 * (os.getpid() % 600)
+PORT_BASE = private_port_base()  # parallel runs never discover each other
 DOMAIN = 3
 N = G1_29DOF.num_joints
 

@@ -10,7 +10,6 @@ process, on loopback (domain 0, multicast off, a port base private to this test 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import time
@@ -20,6 +19,7 @@ import numpy as np
 import pytest
 
 from bat_deploy.dds.codec import LowCmdDecoder, LowCmdEncoder, LowStateDecoder, LowStateEncoder
+from bat_deploy.dds.config import private_port_base
 from bat_deploy.dds.transport import RawReader, RawWriter, open_participant
 from bat_deploy.dds.unitree_hg import TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_
 from bat_deploy.state import RobotCommand, RobotState
@@ -28,7 +28,7 @@ from robot_configs.g1_29dof import G1_29DOF
 pytest.importorskip("unitree_interface", reason="far-unitree-sdk (dev extra) provides the C++ SDK peer")
 
 PEER = Path(__file__).with_name("dds_unitree_peer.py")
-PORT_BASE = 20000 + 50 * (os.getpid() % 700)  # private ports: parallel runs never discover each other
+PORT_BASE = private_port_base()  # parallel runs never discover each other
 N = G1_29DOF.num_joints
 
 

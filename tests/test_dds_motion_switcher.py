@@ -3,10 +3,9 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
 
+from bat_deploy.dds.config import private_port_base
 from bat_deploy.dds.motion_switcher import (
     API_CHECK_MODE,
     API_RELEASE_MODE,
@@ -16,7 +15,7 @@ from bat_deploy.dds.motion_switcher import (
 from bat_deploy.dds.transport import close_participant, open_participant
 from bat_deploy.errors import FaultError
 
-PORT_BASE = 20000 + 50 * (os.getpid() % 600)
+PORT_BASE = private_port_base()  # parallel runs never discover each other
 DOMAIN = 5
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from bat_deploy.dds.codec import LowCmdEncoder, LowStateDecoder
+from bat_deploy.dds.config import private_port_base
 from bat_deploy.dds.g1_backend import G1DdsBackend
 from bat_deploy.dds.remote import Key, RemoteOperator
 from bat_deploy.dds.transport import RawReader, RawWriter, close_participant, open_participant
@@ -23,7 +24,7 @@ from bat_deploy.state import RobotCommand, RobotState
 from robot_configs import G1_29DOF
 from sim2sim.dds_sim import DdsSimulator, main, parse_fault_script, parse_remote_script
 
-PORT_BASE = 20000 + 50 * (os.getpid() % 600)
+PORT_BASE = private_port_base()  # parallel runs never discover each other
 ROOT = Path(__file__).resolve().parents[1]
 N = G1_29DOF.num_joints
 

@@ -4,7 +4,6 @@ serializer produces. These fail loudly if a cyclonedds update changes that."""
 
 from __future__ import annotations
 
-import os
 import time
 
 from cyclonedds.pub import DataWriter
@@ -12,10 +11,11 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 
 from bat_deploy.dds.codec import LOWSTATE_SAMPLE_BYTES
+from bat_deploy.dds.config import private_port_base
 from bat_deploy.dds.transport import RawReader, RawWriter, close_participant, open_participant, reader_qos
 from bat_deploy.dds.unitree_hg import TOPIC_LOWSTATE, LowState_, MotorState_
 
-PORT_BASE = 20000 + 50 * (os.getpid() % 600)
+PORT_BASE = private_port_base()  # parallel runs never discover each other
 DOMAIN = 6
 
 

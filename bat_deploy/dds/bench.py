@@ -26,14 +26,14 @@ from typing import Any
 import numpy as np
 
 from bat_deploy.dds.codec import LowCmdDecoder, LowCmdEncoder, LowStateDecoder, LowStateEncoder
-from bat_deploy.dds.config import DEFAULT_PORT_BASE
+from bat_deploy.dds.config import private_port_base
 from bat_deploy.dds.g1_backend import G1DdsBackend
 from bat_deploy.dds.transport import RawReader, RawWriter, close_participant, open_participant
 from bat_deploy.dds.unitree_hg import NUM_MOTORS, TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_, MotorCmd_
 from bat_deploy.state import RobotCommand, RobotState
 from robot_configs.g1_29dof import G1_29DOF
 
-BENCH_DOMAIN = 230
+BENCH_DOMAIN = 2
 """Domain of the loopback benchmarks (away from the robot's 0 and the simulator's 1)."""
 
 
@@ -186,15 +186,20 @@ def _connected_backend(robot: _LoopbackRobot, domain: int, port_base: int, **kw:
     return be
 
 
-def dds_state_to_cmd_us(n: int = 300, domain: int = BENCH_DOMAIN,
-                        port_base: int = DEFAULT_PORT_BASE) -> dict[str, float]:
-    """Lowstate published -> matching lowcmd received, over loopback DDS through G1DdsBackend."""
+def dds_state_to_cmd_us(n: int = 300, domain: int = BENCH_DOMAIN, port_base: int | None = None,
+                        budget_s: float = 20.0) -> dict[str, float]:
+    """Lowstate published -> matching lowcmd received, over loopback DDS through G1DdsBackend (at most
+    ``budget_s`` of wall time)."""
+    port_base = private_port_base() if port_base is None else port_base
     robot = _LoopbackRobot(domain, port_base)
     be = _connected_backend(robot, domain, port_base)
     state, cmd = RobotState(29), _sample_command()
     lat = []
+    t_end = time.perf_counter() + budget_s
     try:
         for k in range(n + 10):
+            if time.perf_counter() > t_end:
+                break
             robot.arrived.clear()
             t0 = robot.publish(k + 1_000_000)
             if not be.wait_for_state(1.0) or not be.read(state):
@@ -209,7 +214,7 @@ def dds_state_to_cmd_us(n: int = 300, domain: int = BENCH_DOMAIN,
     return _stats(lat) if lat else {"p50": float("nan"), "p99": float("nan")}
 
 
-def dds_publish_scheme(ticks: int = 150, domain: int = BENCH_DOMAIN, port_base: int = DEFAULT_PORT_BASE,
+def dds_publish_scheme(ticks: int = 150, domain: int = BENCH_DOMAIN, port_base: int | None = None,
                        warmup: int = 25) -> dict[str, Any]:
     """Every-tick publishing vs a 500 Hz republisher, in a 50 Hz loop doing ~1 ms of numpy work.
 
@@ -217,6 +222,7 @@ def dds_publish_scheme(ticks: int = 150, domain: int = BENCH_DOMAIN, port_base: 
     ``tick_us_republisher`` (work + read + write per tick), ``republisher_cpu_pct`` (CPU of the
     republisher thread, % of one core) and ``republisher_hz`` (rate it achieved).
     """
+    port_base = private_port_base() if port_base is None else port_base
     robot = _LoopbackRobot(domain, port_base)
     a = np.random.default_rng(2).standard_normal((160, 160))
     out: dict[str, Any] = {}

@@ -26,6 +26,12 @@ LOOPBACK = "lo"
 _IFACE_NAME = re.compile(r"^[A-Za-z0-9_.:\-]{1,15}$")
 
 
+def private_port_base() -> int:
+    """A port base (20000-49950) private to this process, for loopback-only DDS that talks to itself or to
+    peers it hands the base to (tests, benchmarks): two runs at once never see each other's samples."""
+    return 20000 + 50 * (os.getpid() % 600)
+
+
 def is_loopback(interface: str) -> bool:
     """True for the loopback interface (by name)."""
     return interface == LOOPBACK or interface.startswith("lo:") or interface == "127.0.0.1"

@@ -191,7 +191,8 @@ class G1DdsBackend:
         if others or samples:
             raise FaultError(f"another process is already publishing rt/lowcmd on domain {self.domain} "
                              f"({others} writer(s), {samples} recent sample(s)); refusing to start. Stop "
-                             "the other controller (or Unitree's app/sport mode) first.")
+                             "the other controller first (if it just crashed, its DDS lease expires within "
+                             "~10 s).")
         raw = inbox.latest[0]  # type: ignore[index]
         self._decoder.load(raw)
         self.mode_machine = self._decoder.mode_machine
