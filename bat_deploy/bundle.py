@@ -493,3 +493,14 @@ def load_bundle(path: str | Path | None = None) -> Bundle:
     switcher = load_switcher(m.get("switcher"), base, src, robot)
     return Bundle(name=str(m.get("name", manifest_path.parent.name)), manifest_path=manifest_path, robot=robot,
                   control_dt=dt, controllers=entries, manifest=m, switcher=switcher)
+
+
+def require_robot_sensors(bundle: Bundle) -> None:
+    """Refuse a bundle for the real robot when an observation term needs simulator-only state (e.g. base
+    linear velocity): the G1 has no sensor for it, so the policy would see something it was not trained on."""
+    for slot, entry in bundle.controllers.items():
+        terms = check_layout(entry.spec, bundle.robot, bundle.manifest_path, f"controllers.{slot}")
+        if terms:
+            raise ConfigError(bundle.manifest_path, f"controllers.{slot}.spec",
+                              f"spec '{entry.spec.name}' reads simulator-only state in {', '.join(terms)}; the "
+                              f"{bundle.robot.robot} cannot measure it (expected terms from lowstate only)")

@@ -100,8 +100,10 @@ def run_main(args: argparse.Namespace) -> int:
         summary = run_session(backend, bundle, task, operators, opts, mode=mode,
                               mjcf_path=str(args.mjcf) if args.mjcf else None)
     else:
+        from bat_deploy.bundle import require_robot_sensors
         from bat_deploy.robot_session import robot_backend_and_operators
 
+        require_robot_sensors(bundle)
         backend, operators, sinks = robot_backend_and_operators(args, bundle)
         summary = run_session(backend, bundle, task, operators, opts, mode=mode, extra_sinks=sinks)
     _print_summary(summary)

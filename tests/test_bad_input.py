@@ -113,3 +113,21 @@ def test_unknown_term_lists_choices(tmp_path):
     ctx = ObsContext(RobotState(29), G1_29DOF)
     with pytest.raises(ConfigError, match=r"unknown term function 'gyro'.*base_ang_vel"):
         ObservationBuilder(spec, G1_29DOF, ctx, ControllerState(29, {}, 0.1))
+
+
+def test_robot_refuses_bundle_needing_sim_only_state(tmp_path, capsys):
+    def sim_only(m, d):
+        spec = yaml.safe_load((Path(__file__).parents[1] / "robot_configs/specs/holosoma_loco.yaml").read_text())
+        for term in spec["observation"]["groups"][0]["terms"]:
+            if term["fn"] == "projected_gravity":  # same width (3): the graph still fits
+                term["fn"] = "base_lin_vel"
+        m["controllers"]["pi_d"]["spec"] = spec
+
+    bundle = write_bundle(tmp_path, sim_only)
+    load_bundle(bundle)  # fine for simulation
+    code = main(["--robot", "g1", "--interface", "lo", "--quiet", "--bundle", str(bundle),
+                 "--runs", str(tmp_path / "runs")])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert "controllers.pi_d.spec" in err and "actor_obs.projected_gravity" in err and "simulator-only" in err
+    assert not (tmp_path / "runs").exists()
