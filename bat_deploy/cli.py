@@ -2,6 +2,7 @@
 
     bat-deploy --sim mujoco [--task FILE] [--bundle DIR] [--summary PATH] [--viewer] [--realtime]
     bat-deploy --robot g1 --interface IF [--domain N] [--bundle DIR] [--task FILE]
+    ... [--telemetry] [--commands] [--zenoh-config FILE]   (operator link over zenoh; see bat-monitor)
     bat-deploy check [BUNDLE] [--robot g1]
     bat-deploy report RUN
     bat-deploy bench [--json PATH]
@@ -29,7 +30,9 @@ def _run_parser() -> argparse.ArgumentParser:
     where.add_argument("--sim", choices=["mujoco"], help="run against the in-process MuJoCo simulator")
     where.add_argument("--robot", choices=["g1"], help="run on a Unitree G1 over DDS")
     p.add_argument("--bundle", type=Path, help="deployment bundle folder (default: the holosoma pair)")
-    p.add_argument("--task", type=Path, help="task YAML (default: the embedded demo task)")
+    p.add_argument("--task", type=Path, action="append",
+                   help="task YAML (default: the embedded demo task); repeat to offer more tasks for selection "
+                        "(keys 1-9, zenoh cmd/task) - the first one runs unless another is selected before RUN")
     p.add_argument("--mode", default="schedule", help="switching decision mode: schedule, fixed_d, fixed_c")
     p.add_argument("--summary", type=Path, help="also write the summary JSON here")
     p.add_argument("--runs", type=Path, default=Path("runs"), help="parent folder of run folders (default: runs)")
@@ -43,7 +46,16 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain", type=int, default=None, help="robot: DDS domain (default 0; 1 on lo)")
     p.add_argument("--release-sport-mode", action="store_true",
                    help="robot: release Unitree's built-in controller via motion_switcher before starting")
-    p.add_argument("--telemetry", action="store_true", help="publish telemetry over zenoh (127.0.0.1 only)")
+    p.add_argument("--telemetry", action="store_true",
+                   help="zenoh operator link: telemetry, status, and the e-stop command (127.0.0.1 only unless "
+                        "--zenoh-config)")
+    p.add_argument("--commands", action="store_true",
+                   help="also accept start/run/stop/reset/cmd_vel/task over zenoh (implies --telemetry)")
+    p.add_argument("--zenoh-config", type=Path,
+                   help="JSON5 zenoh config for a robot<->laptop link on one chosen interface (docs/zenoh/)")
+    p.add_argument("--zenoh-endpoint", help="loopback listen endpoint (default tcp/127.0.0.1:7450)")
+    p.add_argument("--tick-decimation", type=int, default=1, help="publish every n-th tick (default 1 = 50 Hz)")
+    p.add_argument("--no-keyboard", action="store_true", help="ignore the terminal's keys")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -76,19 +88,24 @@ def _print_summary(summary: dict) -> None:
 def run_main(args: argparse.Namespace) -> int:
     """``bat-deploy --sim mujoco`` / ``--robot g1``."""
     from bat_deploy.bundle import load_bundle
+    from bat_deploy.operators import OperatorOptions, OperatorStack
     from bat_deploy.session import SessionOptions, run_session
     from bat_deploy.switching import make_mode
     from bat_deploy.tasks import load_task
 
     bundle = load_bundle(args.bundle)
     clip = bundle.controllers["pi_c"].clip_frames
-    task = load_task(args.task, bundle.control_dt, clip)
+    tasks = [load_task(path, bundle.control_dt, clip) for path in (args.task or [None])]
+    task = tasks[0]
     try:
         mode = make_mode(args.mode)
     except ValueError as exc:
         raise BatDeployError(str(exc)) from None
     opts = SessionOptions(run_root=args.runs, label=args.sim or args.robot, record=not args.no_record,
                           progress=not args.quiet, summary_path=args.summary, max_s=args.max_s)
+    op_opts = OperatorOptions(telemetry=args.telemetry, commands=args.commands, zenoh_config=args.zenoh_config,
+                              endpoint=args.zenoh_endpoint, tick_decimation=args.tick_decimation,
+                              keyboard=not args.no_keyboard)
     if args.sim:
         from bat_deploy.runtime import ScriptedOperator
         from sim2sim.mujoco_backend import MujocoBackend
@@ -96,16 +113,22 @@ def run_main(args: argparse.Namespace) -> int:
 
         backend = MujocoBackend(args.mjcf, bundle.robot, control_dt_s=bundle.control_dt, realtime=args.realtime,
                                 viewer=args.viewer, elastic_band=ElasticBand())
-        operators = [ScriptedOperator(on_run=backend.release_elastic_band)]
-        summary = run_session(backend, bundle, task, operators, opts, mode=mode,
-                              mjcf_path=str(args.mjcf) if args.mjcf else None)
+        operators: list = [ScriptedOperator(on_run=backend.release_elastic_band)]
     else:
         from bat_deploy.bundle import require_robot_sensors
         from bat_deploy.robot_session import robot_backend_and_operators
 
         require_robot_sensors(bundle)
-        backend, operators, sinks = robot_backend_and_operators(args, bundle)
-        summary = run_session(backend, bundle, task, operators, opts, mode=mode, extra_sinks=sinks)
+        backend, operators = robot_backend_and_operators(args, bundle)
+    stack = OperatorStack(op_opts, bundle.robot.num_joints, [t.name for t in tasks], clock=backend.clock.now)
+    try:
+        if not args.quiet:
+            print(f"bat-deploy: operators: {stack.describe()}", file=sys.stderr)
+        summary = run_session(backend, bundle, task, [*operators, stack], opts, mode=mode, extra_sinks=stack.sinks,
+                              mjcf_path=str(args.mjcf) if args.mjcf else None,
+                              tasks={t.name: t for t in tasks})
+    finally:
+        stack.close()
     _print_summary(summary)
     return 0 if summary["success"] else 1
 

@@ -27,40 +27,14 @@ import threading
 import time
 import tty
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Any, ClassVar, TextIO
+from typing import ClassVar, TextIO
 
 import numpy as np
 
+from bat_deploy.safety import OperatorRequest
+
 EDGE_COMMANDS: tuple[str, ...] = ("start", "run", "stop", "reset")
 """One-shot commands; ``estop`` is separate because it latches."""
-
-
-@dataclass
-class OperatorRequest:
-    """What the operator asks for this tick (filled in place by :meth:`OperatorInputs.poll`).
-
-    Attributes:
-        start: Leave PASSIVE and ramp to the default pose.
-        run: Hand over to the policies (from HOLD).
-        stop: Damped stop (DAMP).
-        estop: E-stop latched (see module docstring); overrides everything.
-        estop_new: An e-stop arrived since the previous poll.
-        estop_source: Name of the source of the latest e-stop ("" when none).
-        reset: Clear the e-stop latch / fault (never restarts motion).
-        cmd_vel: Velocity command (vx m/s, vy m/s, yaw rate rad/s) in the pelvis heading frame, shape (3,).
-        task: Newly selected task name, or None.
-    """
-
-    start: bool = False
-    run: bool = False
-    stop: bool = False
-    estop: bool = False
-    estop_new: bool = False
-    estop_source: str = ""
-    reset: bool = False
-    cmd_vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    task: str | None = None
 
 
 class InputSource:
@@ -151,13 +125,15 @@ class OperatorInputs:
         """The request filled by the latest :meth:`poll` (e.g. to read ``cmd_vel``)."""
         return self._request
 
-    def poll(self, state: object = None, mode: int = 0, t: float = 0.0, out: Any = None) -> OperatorRequest:
+    def poll(self, state: object = None, mode: int = 0, t: float = 0.0,
+             out: OperatorRequest | None = None) -> OperatorRequest:
         """Merge every source into the request and return it (the same object each call, valid until
         the next call). Non-blocking, lock-free, O(number of sources).
 
         The optional arguments make this an ``OperatorSource`` of ``bat_deploy.runtime``: when ``out``
         (an object with boolean ``start``/``run``/``stop``/``estop``/``reset``) is given, this tick's
-        requests are OR-ed into it; ``state``, ``mode`` and ``t`` are not needed and ignored.
+        requests are OR-ed into it (and a fresh velocity or a task selection copied over); ``state``,
+        ``mode`` and ``t`` are not needed and ignored.
         """
         req = self._request
         req.start = req.run = req.stop = req.reset = req.estop_new = False
@@ -199,12 +175,18 @@ class OperatorInputs:
             req.reset = True
         req.estop = self._latched
         req.cmd_vel[0], req.cmd_vel[1], req.cmd_vel[2] = best_vel
+        req.cmd_vel_active = bool(best_vel[0] or best_vel[1] or best_vel[2])
         if out is not None:
             out.start |= req.start
             out.run |= req.run
             out.stop |= req.stop
             out.estop |= req.estop
             out.reset |= req.reset
+            if req.cmd_vel_active:
+                out.cmd_vel[:] = req.cmd_vel
+                out.cmd_vel_active = True
+            if req.task is not None:
+                out.task = req.task
         return req
 
 

@@ -3,8 +3,10 @@
 Timing contract (50 Hz by default; ``control_dt`` from the bundle), in order every tick:
 
 1. read the newest state into the preallocated RobotState (never blocks); freshness/finiteness/tilt/limits
-2. operator inputs are polled (remote, keyboard, network) and applied to the state machine
-3. the task advances (RUN only): velocity command, motion time step, the controller the schedule wants
+2. operator inputs are polled (remote, keyboard, network) and applied to the state machine; a task
+   selection is taken outside RUN only
+3. the task advances (RUN only): velocity command, motion time step, the controller the schedule wants;
+   a fresh non-zero operator velocity replaces the task's command outside dance segments
 4. BOTH controllers observe and infer, so their histories stay warm whichever is active
 5. the switcher decides with its guards (minimum dwell, stability gate for hand-backs)
 6. safety writes the command for the current mode (PASSIVE, RAMP, HOLD, RUN, DAMP) and the backend sends it
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import gc
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -108,7 +110,7 @@ class Runtime:
     def __init__(self, backend: RobotBackend, bundle: Bundle, task: Task, *, mode: DecisionMode | None = None,
                  operators: Sequence[OperatorSource] = (), sinks: Sequence[RunSink] = (),
                  config: RunConfig | None = None, mjcf_path: str | None = None,
-                 on_tick: Callable[[Runtime], None] | None = None) -> None:
+                 on_tick: Callable[[Runtime], None] | None = None, tasks: Mapping[str, Task] | None = None) -> None:
         self.backend = backend
         self.bundle = bundle
         self.task = task
@@ -130,6 +132,7 @@ class Runtime:
                                  min_dwell_ticks=max(1, round(self.cfg.min_dwell_s / self.dt)))
         self.sm = StateMachine(self.joints, self.cfg.safety, self.dt)
         self.task_runner = TaskRunner(task, self.dt)
+        self.tasks: dict[str, Task] = {task.name: task, **(tasks or {})}
         self.operators = list(operators)
         self.sinks = list(sinks)
         self.req = OperatorRequest()
@@ -147,6 +150,7 @@ class Runtime:
         self._ref_pos = outs["joint_pos"].reshape(-1) if "joint_pos" in outs else None
         self._ref_vel = outs["joint_vel"].reshape(-1) if "joint_vel" in outs else None
         self._n_transitions = 0
+        self._op_vel = np.zeros(3)
 
     # ------------------------------------------------------------------------------------------------
     def _emit(self, event: dict[str, Any]) -> None:
@@ -174,6 +178,19 @@ class Runtime:
             if self._ref_vel is not None:
                 m.joint_vel[:] = self._ref_vel
             m.valid = True
+
+    def _select_task(self, name: str, t: float) -> None:
+        # Outside RUN only: the task the next run will execute. A selection never starts anything.
+        task = self.tasks.get(name)
+        if task is None:
+            why = f"unknown task {name!r}; selectable: {', '.join(sorted(self.tasks))}"
+        elif self.sm.mode == RUN:
+            why = "a task can only be selected outside RUN (stop first)"
+        else:
+            why = ""
+            self.task = task
+            self.task_runner = TaskRunner(task, self.dt)
+        self._emit({"t": t, "kind": "task", "name": name, "accepted": not why, "reason": why})
 
     def _prime(self) -> None:
         for c in self.controllers:
@@ -241,6 +258,11 @@ class Runtime:
                 op.poll(self.state, sm.mode, t, req)
             was_run = sm.mode == RUN
             sm.handle(req, self.state, t)
+            if req.task is not None:
+                self._select_task(req.task, t)
+            op_vel_on = req.cmd_vel_active
+            if op_vel_on:
+                self._op_vel[:] = req.cmd_vel
             req.clear()
             if sm.mode == RUN and not was_run:
                 self.run_t0 = t
@@ -251,6 +273,8 @@ class Runtime:
             agile_active = self.switcher.active == AGILE
             if sm.mode == RUN:
                 desired = self.task_runner.step(t - self.run_t0, agile_active, vel)
+                if op_vel_on and desired == STABLE and self.task_runner.segment.frames is None:
+                    vel[:] = self._op_vel  # an operator's velocity overrides the task's stand/walk command
                 self.ctx.command.stand = 1.0 if vel[0] == 0.0 and vel[1] == 0.0 and vel[2] == 0.0 else 0.0
             pc.set_time_step(self.task_runner.frame)
             t2 = perf()

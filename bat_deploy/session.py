@@ -60,8 +60,12 @@ def new_run_dir(root: Path, label: str) -> Path:
 
 def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Sequence[OperatorSource],
                 opts: SessionOptions, mode: DecisionMode | None = None, extra_sinks: Sequence[RunSink] = (),
-                config: RunConfig | None = None, mjcf_path: str | None = None) -> dict[str, Any]:
-    """Run one session and return its summary (also written to ``<run_dir>/summary.json``)."""
+                config: RunConfig | None = None, mjcf_path: str | None = None,
+                tasks: dict[str, Task] | None = None) -> dict[str, Any]:
+    """Run one session and return its summary (also written to ``<run_dir>/summary.json``).
+
+    ``tasks`` are the tasks an operator may select by name before RUN (``task`` runs unless another is
+    selected); the summary describes the task that ran."""
     cfg = config or RunConfig()
     if opts.max_s is not None:
         cfg.max_s = opts.max_s
@@ -88,14 +92,15 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
                 return
             if rt.sm.mode == RUN and rt.run_t0 is not None:
                 seg = rt.task_runner.segment
-                progress_ctx.update(bar, completed=min(task.duration_s, float(rt.rec["t"]) - rt.run_t0),
+                dur = rt.task.duration_s
+                progress_ctx.update(bar, total=dur, completed=min(dur, float(rt.rec["t"]) - rt.run_t0),
                                     description=f"RUN {seg.name}",
                                     info=f"{rt.controllers[rt.switcher.active].name}  switches {len(rt.switches)}")
             else:
                 progress_ctx.update(bar, description=rt.sm.mode_name, info=rt.sm.reason)
 
     rt = Runtime(backend, bundle, task, mode=mode, operators=operators, sinks=sinks, config=cfg,
-                 mjcf_path=mjcf_path, on_tick=progress_hook)
+                 mjcf_path=mjcf_path, on_tick=progress_hook, tasks=tasks)
     wall0 = time.perf_counter()
     interrupted = False
     try:
@@ -109,6 +114,7 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
             progress_ctx.stop()
     wall = time.perf_counter() - wall0
     rows = trace.data
+    task = rt.task  # an operator may have selected another one
     sim_s = float(rows["t"][-1] - rows["t"][0]) if rows.size else 0.0
     facts = RunFacts(task=task, stop_reason=rt.stop_reason or ("interrupted" if interrupted else ""),
                      falls=rt.falls, switches=rt.switches, wall_s=wall, sim_s=sim_s, backend=backend.name,
