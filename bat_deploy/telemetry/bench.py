@@ -5,6 +5,7 @@ a record fill, the sinks) in interleaved blocks:
 
 * ``off`` — no sinks;
 * ``telemetry`` — a ``TelemetrySink`` publishing every tick to a live ``bat-monitor`` in another process;
+* ``slow_subscriber`` — telemetry with a second subscriber process whose callback takes 200 ms per sample;
 * ``telemetry+record`` — the same plus the ``McapRecorder``;
 * ``flood`` — telemetry plus commands enabled while another process sends ``flood`` cmd_vel messages.
 
@@ -39,7 +40,7 @@ from bat_deploy.telemetry.synthetic import LoopTimings, PolicyLikeWork, Syntheti
 from bat_deploy.tick_record import RunSink
 
 TARGET_P99_DIFF_US = 50.0
-SCENARIOS = ("off", "telemetry", "telemetry+record", "flood")
+SCENARIOS = ("off", "telemetry", "slow_subscriber", "telemetry+record", "flood")
 
 
 def _python_env() -> dict[str, str]:
@@ -78,6 +79,20 @@ def flood_main(endpoint: str, count: int) -> int:
         client.close()
 
 
+def slow_subscriber_main(endpoint: str, seconds: float) -> int:
+    """Subscribe to the runtime's ticks with a callback that takes 200 ms (the slow-subscriber scenario)."""
+    import zenoh
+
+    from bat_deploy.telemetry.config import client_session_config
+
+    session = zenoh.open(client_session_config(endpoint))
+    sub = session.declare_subscriber("bat/g1/tick", lambda sample: time.sleep(0.2))
+    time.sleep(seconds)
+    sub.undeclare()
+    session.close()
+    return 0
+
+
 def bench_telemetry(seconds: float = 4.0, blocks: int = 2, flood: int = 10_000, dt: float = 0.02,
                     record_dir: Path | None = None) -> dict[str, Any]:
     """Measure the scenarios of the module docstring, interleaved ``blocks`` times for ``seconds`` each.
@@ -110,6 +125,10 @@ def bench_telemetry(seconds: float = 4.0, blocks: int = 2, flood: int = 10_000, 
                 if name == "flood":
                     sender = _spawn(["bat_deploy.telemetry.bench", "--flood-sender", endpoint, str(flood)])
                     time.sleep(0.3)  # connected and sending before the block starts
+                if name == "slow_subscriber":
+                    sender = _spawn(["bat_deploy.telemetry.bench", "--slow-subscriber", endpoint,
+                                     str(seconds + 1.0)])
+                    time.sleep(0.5)
                 meta = {"task": f"bench {name}", "control_dt": dt}
                 results[name].append(run_paced(sinks, ticks, dt=dt, producer=producer, inputs=inputs,
                                                work=work, meta=meta))
@@ -161,9 +180,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--blocks", type=int, default=2, help="interleaved repetitions of every scenario")
     p.add_argument("--flood", type=int, default=10_000, help="commands sent in the flood scenario")
     p.add_argument("--flood-sender", nargs=2, metavar=("ENDPOINT", "COUNT"), help=argparse.SUPPRESS)
+    p.add_argument("--slow-subscriber", nargs=2, metavar=("ENDPOINT", "SECONDS"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.flood_sender:
         return flood_main(args.flood_sender[0], int(args.flood_sender[1]))
+    if args.slow_subscriber:
+        return slow_subscriber_main(args.slow_subscriber[0], float(args.slow_subscriber[1]))
     print_bench(bench_telemetry(args.seconds, args.blocks, args.flood))
     return 0
 
