@@ -57,8 +57,11 @@ class Controller:
         return self.spec.reference == "motion"
 
     def set_time_step(self, frame: float) -> None:
-        """Motion time step (frames of the clip baked into the graph) for the next :meth:`infer`."""
-        self.state.time_step[0, 0] = frame
+        """Motion time step (frames of the clip baked into the graph) for the next :meth:`infer`. While
+        active, a time step that does not advance marks the reference as held (``state.holding``)."""
+        st = self.state
+        st.holding = st.active and float(st.time_step[0, 0]) == frame
+        st.time_step[0, 0] = frame
         if self._time_input is not None:
             self._time_input[0, 0] = frame
 

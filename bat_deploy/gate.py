@@ -35,6 +35,8 @@ class GateConfig:
         max_pelvis_speed: Largest estimated pelvis speed (m/s).
         max_joint_speed_rms: Largest joint-speed RMS (rad/s).
         hold_ticks: Ticks the conditions must hold in a row before the gate opens.
+        relax_after_s: A hand-back that has waited this long (s) needs only both feet down; None = never.
+        force_after_s: A hand-back that has waited this long (s) happens regardless; None = never.
     """
 
     feet_dz_m: float = 0.02
@@ -42,6 +44,8 @@ class GateConfig:
     max_pelvis_speed: float = 0.3
     max_joint_speed_rms: float = 1.0
     hold_ticks: int = 3
+    relax_after_s: float | None = 1.0
+    force_after_s: float | None = 2.0
 
 
 class StabilityGate:

@@ -128,8 +128,13 @@ class Runtime:
         ]
         self.clip_frames = bundle.controllers["pi_c"].clip_frames
         self.gate = StabilityGate(mjcf_path or MJCF_PATH, self.joints, self.dt, self.cfg.gate)
-        self.switcher = Switcher(mode or ScheduleMode(), self.gate,
-                                 min_dwell_ticks=max(1, round(self.cfg.min_dwell_s / self.dt)))
+        g = self.cfg.gate
+
+        def ticks(s: float | None) -> int | None:
+            return None if s is None else max(1, round(s / self.dt))
+
+        self.switcher = Switcher(mode or ScheduleMode(), self.gate, min_dwell_ticks=ticks(self.cfg.min_dwell_s) or 1,
+                                 relax_after_ticks=ticks(g.relax_after_s), force_after_ticks=ticks(g.force_after_s))
         self.sm = StateMachine(self.joints, self.cfg.safety, self.dt)
         self.task_runner = TaskRunner(task, self.dt)
         self.tasks: dict[str, Task] = {task.name: task, **(tasks or {})}
@@ -164,7 +169,7 @@ class Runtime:
         new.activate()
         self.ctx.selection[:] = (1.0, 0.0) if slot == STABLE else (0.0, 1.0)
         self.switches.append((t, old.name, new.name))
-        self._emit({"t": t, "kind": "switch", "from": old.name, "to": new.name,
+        self._emit({"t": t, "kind": "switch", "from": old.name, "to": new.name, "why": self.switcher.last_reason,
                     "gate": {"feet_dz_m": self.gate.feet_dz_m, "pelvis_speed": self.gate.pelvis_speed,
                              "joint_speed_rms": self.gate.joint_speed_rms}})
 
@@ -176,7 +181,10 @@ class Runtime:
             m = self.ctx.motion
             m.joint_pos[:] = self._ref_pos
             if self._ref_vel is not None:
-                m.joint_vel[:] = self._ref_vel
+                if self.controllers[AGILE].state.holding:
+                    m.joint_vel.fill(0.0)
+                else:
+                    m.joint_vel[:] = self._ref_vel
             m.valid = True
 
     def _select_task(self, name: str, t: float) -> None:

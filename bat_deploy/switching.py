@@ -76,6 +76,15 @@ class Switcher:
         dwell_ticks: Ticks since the last switch.
         min_dwell_ticks: Minimum ticks between switches.
         blocked_by_gate: Ticks a wanted hand-over to pi_D has been waiting for the gate.
+        relax_after_ticks: After waiting this long, both feet down is enough (speeds ignored); None = never.
+        force_after_ticks: After waiting this long, hand over regardless; None = never.
+        last_reason: Why the latest switch was allowed (``mode``, ``gate``, ``gate wait: feet down``,
+            ``gate wait: forced``).
+
+    The two timeouts exist because the agile tracker holding the last frame of a phrase is not a stable
+    state: with a phrase that ends mid-motion it keeps wobbling (joint-speed RMS 1.5-3 rad/s in the
+    held-out suite), the full gate rarely opens and the hold ends in a fall, while a hand-back at an
+    arbitrary instant survives 96-99% of the time and with both feet down 99.7% (reference facts).
     """
 
     mode: DecisionMode
@@ -84,6 +93,9 @@ class Switcher:
     active: int = STABLE
     dwell_ticks: int = 0
     blocked_by_gate: int = 0
+    relax_after_ticks: int | None = None
+    force_after_ticks: int | None = None
+    last_reason: str = ""
     _tick: int = 0
 
     def step(self, desired_by_task: int) -> int | None:
@@ -98,9 +110,20 @@ class Switcher:
             return None
         if self.dwell_ticks < self.min_dwell_ticks:
             return None
-        if want == STABLE and not self.gate.open:
-            self.blocked_by_gate += 1
-            return None
+        reason = "mode"
+        if want == STABLE:
+            waited = self.blocked_by_gate * self.mode.period_ticks
+            if self.gate.open:
+                reason = "gate"
+            elif self.force_after_ticks is not None and waited >= self.force_after_ticks:
+                reason = "gate wait: forced"
+            elif (self.relax_after_ticks is not None and waited >= self.relax_after_ticks
+                  and self.gate.both_feet_down):
+                reason = "gate wait: feet down"
+            else:
+                self.blocked_by_gate += 1
+                return None
+        self.last_reason = reason
         self.active = want
         self.dwell_ticks = 0
         self.blocked_by_gate = 0

@@ -70,6 +70,13 @@ def test_holosoma_wbt_154_uses_previous_outputs_and_torso_frame(known_state):
                                outs["joint_pos"][0], outs["joint_vel"][0], R_rel[:, :2].reshape(-1)])
     assert obs.shape == (154,)
     np.testing.assert_allclose(obs, expected, rtol=0, atol=1e-5)
+    # a held reference (active tracker, time step not advancing) asks for no motion: velocities zero
+    ctl.holding = True
+    held = b.build()
+    np.testing.assert_array_equal(held[90:119], outs["joint_pos"][0].astype(held.dtype))
+    assert not held[119:148].any()
+    np.testing.assert_allclose(np.delete(held, np.s_[119:148]), np.delete(expected, np.s_[119:148]),
+                               rtol=0, atol=1e-5)
 
 
 def _fill_velocity_refs(ctx):

@@ -130,6 +130,9 @@ class ControllerState:
         robot_yaw: Torso heading captured when this controller last became active (rad).
         motion_yaw: Reference heading at that moment (rad).
         active: True while this controller drives the robot.
+        holding: True while this controller is active and its motion time step stands still (the
+            reference pose is held, e.g. after a phrase until the hand-back): reference velocities are
+            then presented as zero, consistent with a held pose.
     """
 
     def __init__(self, action_dim: int, outputs: dict[str, np.ndarray], phase_dt: float) -> None:
@@ -142,6 +145,7 @@ class ControllerState:
         self.robot_yaw = 0.0
         self.motion_yaw = 0.0
         self.active = False
+        self.holding = False
 
     def advance_phase(self, command: VelocityCommand) -> None:
         """Advance the gait phase one tick; hold both feet at pi while the command is ~zero."""

@@ -260,7 +260,8 @@ def motion_command(params: dict, joints: JointTable, spec: Any) -> Compute:
     """Reference joint positions and velocities from the graph's previous outputs (absolute rad, rad/s).
 
     The graph carries the clip; feeding the previous tick's outputs gives the one-frame lag the policy
-    was trained with.
+    was trained with. While the reference is held (``ctl.holding``), the velocities are zero: the clip's
+    velocity at a frozen frame would ask for motion that the held pose never makes.
     """
     pos_name = params.get("pos_output", "joint_pos")
     vel_name = params.get("vel_output", "joint_vel")
@@ -268,7 +269,10 @@ def motion_command(params: dict, joints: JointTable, spec: Any) -> Compute:
 
     def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
         out[:n_pos] = ctl.outputs[pos_name].reshape(-1)
-        out[n_pos:] = ctl.outputs[vel_name].reshape(-1)
+        if ctl.holding:
+            out[n_pos:] = 0.0
+        else:
+            out[n_pos:] = ctl.outputs[vel_name].reshape(-1)
 
     return compute
 
