@@ -33,6 +33,7 @@ from bat_deploy.bundle import Bundle
 from bat_deploy.controller import Controller
 from bat_deploy.gate import GateConfig, StabilityGate
 from bat_deploy.observations.context import ObsContext
+from bat_deploy.policy.parallel import InferenceWorker
 from bat_deploy.safety import (
     DAMP,
     FAULT_CODE,
@@ -93,6 +94,11 @@ class RunConfig:
         min_dwell_s: Minimum time between switches (s).
         safety: Fault thresholds. gate: Stability-gate thresholds.
         fall_is_fault: In simulation, a fall (non-foot contact) trips DAMP.
+        parallel_inference: Run the agile tracker's graph on a worker thread while the stable
+            controller's graph runs on the loop's thread (``bat_deploy.policy.parallel``); needs a second
+            free core to pay off. Results are identical either way.
+        inference_timeout_s: A worker that has not finished by then trips ``inference_error`` (latched
+            for the rest of the process: the tracker is no longer run).
     """
 
     max_s: float = 600.0
@@ -102,6 +108,8 @@ class RunConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     gate: GateConfig = field(default_factory=GateConfig)
     fall_is_fault: bool = True
+    parallel_inference: bool = False
+    inference_timeout_s: float = 0.05
 
 
 class Runtime:
@@ -156,6 +164,8 @@ class Runtime:
         self._ref_vel = outs["joint_vel"].reshape(-1) if "joint_vel" in outs else None
         self._n_transitions = 0
         self._op_vel = np.zeros(3)
+        self._worker: InferenceWorker | None = None
+        self._inference_failed = ""
 
     # ------------------------------------------------------------------------------------------------
     def _emit(self, event: dict[str, Any]) -> None:
@@ -211,6 +221,7 @@ class Runtime:
         """Connect, run until the task ends, a DAMP settles, or ``max_s``; always close the backend and
         the sinks (also on Ctrl-C and exceptions)."""
         be = self.backend
+        worker: InferenceWorker | None = None
         be.connect()
         try:
             meta = {"bundle": self.bundle.name, "robot": self.joints.robot, "task": self.task.name,
@@ -222,6 +233,8 @@ class Runtime:
             self.ctx.update()
             self._prime()
             be.activate()
+            if self.cfg.parallel_inference:
+                self._worker = worker = InferenceWorker(self.controllers[AGILE].infer, name="infer-pi_c")
             gc.collect()
             gc.freeze()  # start-up objects leave the collector's view: no gen-2 pauses in the loop
             self._loop()
@@ -240,6 +253,8 @@ class Runtime:
                     close = getattr(op, "close", None)
                     if close is not None:
                         close()
+                if worker is not None:
+                    worker.close()
 
     def _loop(self) -> None:
         be, clock, sm, rec = self.backend, self.backend.clock, self.sm, self.rec
@@ -288,19 +303,41 @@ class Runtime:
             t2 = perf()
             stage[_S["task"]] = (t2 - t1) * 1e-3
 
+            worker = self._worker
             pd.observe()
             t3 = perf()
-            pd.infer()
-            t4 = perf()
-            pc.observe()
-            self._capture_reference()
-            t5 = perf()
-            pc.infer()
-            t6 = perf()
-            stage[_S["obs_d"]] = (t3 - t2) * 1e-3
-            stage[_S["infer_d"]] = (t4 - t3) * 1e-3
-            stage[_S["obs_c"]] = (t5 - t4) * 1e-3
-            stage[_S["infer_c"]] = (t6 - t5) * 1e-3
+            if worker is not None:  # the tracker's graph on the worker while pi_D's runs here
+                pc.observe()
+                self._capture_reference()
+                t4 = perf()
+                worker.submit()
+                pd.infer()
+                t5 = perf()
+                if not worker.wait(self.cfg.inference_timeout_s):
+                    err = worker.error
+                    self._inference_failed = f"pi_c inference failed: {err!r}" if err else "pi_c inference timed out"
+                    self._worker = None
+                t6 = perf()
+                stage[_S["obs_d"]] = (t3 - t2) * 1e-3
+                stage[_S["obs_c"]] = (t4 - t3) * 1e-3
+                stage[_S["infer_d"]] = (t5 - t4) * 1e-3
+                stage[_S["infer_c"]] = worker.busy_us
+            else:
+                pd.infer()
+                t4 = perf()
+                if not self._inference_failed:
+                    pc.observe()
+                    self._capture_reference()
+                t5 = perf()
+                if not self._inference_failed:
+                    pc.infer()
+                t6 = perf()
+                stage[_S["obs_d"]] = (t3 - t2) * 1e-3
+                stage[_S["infer_d"]] = (t4 - t3) * 1e-3
+                stage[_S["obs_c"]] = (t5 - t4) * 1e-3
+                stage[_S["infer_c"]] = (t6 - t5) * 1e-3
+            if self._inference_failed and sm.mode not in (PASSIVE, DAMP):
+                sm.trip("inference_error", t, self._inference_failed)
 
             if self.switcher.active == AGILE:  # the gate only guards hand-backs to the stable controller
                 self.gate.update(self.state)

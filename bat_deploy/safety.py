@@ -35,6 +35,7 @@ FAULTS: dict[int, str] = {
     8: "operator_stop",
     9: "backend_fault",
     10: "fall_detected",
+    11: "inference_error",
 }
 """Fault codes as recorded in ``TickRecord['fault']``."""
 FAULT_CODE = {v: k for k, v in FAULTS.items()}
