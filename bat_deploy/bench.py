@@ -5,6 +5,8 @@ Sections:
 * ``sim_rtf`` — the default task in lockstep MuJoCo with both controllers running every tick, against
   ``physics_rtf``, MuJoCo's physics-only rate for the same model (the ceiling);
 * ``tick_us`` — per-stage tick timings (p50/p99) from that run;
+* ``parallel_inference`` — the same run with the tracker's graph on a worker thread, and its speed-up over
+  the inline loop (worth it only where a second core is free: measure on the robot PC);
 * DDS codecs and loopback latency (``codec_*``, ``idl_*``, ``dds_state_to_cmd_us``) when the DDS layer's
   benchmark is available;
 * telemetry on/off tick p99 when the telemetry benchmark is available.
@@ -22,8 +24,9 @@ from typing import Any
 import numpy as np
 
 
-def bench_sim(task_path: str | None = None) -> dict[str, Any]:
-    """Real-time factor of the default task with both controllers, and the physics-only ceiling."""
+def bench_sim(task_path: str | None = None, parallel_inference: bool = False) -> dict[str, Any]:
+    """Real-time factor of the default task with both controllers, and the physics-only ceiling
+    (``parallel_inference``: the tracker's graph on a worker thread, see ``bat_deploy.policy.parallel``)."""
     from bat_deploy.bundle import load_bundle
     from bat_deploy.runtime import RunConfig, Runtime, ScriptedOperator
     from bat_deploy.tasks import load_task
@@ -38,7 +41,7 @@ def bench_sim(task_path: str | None = None) -> dict[str, Any]:
     be = MujocoBackend(elastic_band=ElasticBand())
     trace = TraceSink(bundle.robot.num_joints, int((task.duration_s + 40) / bundle.control_dt))
     rt = Runtime(be, bundle, task, operators=[ScriptedOperator(on_run=be.release_elastic_band)], sinks=[trace],
-                 config=RunConfig(max_s=task.duration_s + 30))
+                 config=RunConfig(max_s=task.duration_s + 30, parallel_inference=parallel_inference))
     t0 = time.perf_counter()
     rt.run()
     wall = time.perf_counter() - t0
@@ -72,6 +75,13 @@ def main_bench(argv: Sequence[str] | None = None) -> int:
         console.print(f"sim2sim: [bold]{result['sim_rtf']}x[/] real time  (physics-only ceiling "
                       f"{result['physics_rtf']}x, ratio {result['sim_over_physics']}); tick p50/p99 "
                       f"{result['tick_us']['total']['p50']}/{result['tick_us']['total']['p99']} us")
+        with console.status("the same with the tracker's graph on a worker thread..."):
+            par = bench_sim(parallel_inference=True)
+        result["parallel_inference"] = {k: par[k] for k in ("sim_rtf", "physics_rtf", "task_ok", "tick_us")}
+        ratio = par["sim_rtf"] / result["sim_rtf"]
+        result["parallel_inference"]["speedup"] = round(ratio, 3)
+        console.print(f"  --parallel-inference: {par['sim_rtf']}x real time ({ratio:.2f}x the inline loop); tick "
+                      f"p50/p99 {par['tick_us']['total']['p50']}/{par['tick_us']['total']['p99']} us")
     if "dds" in sections:
         try:
             from bat_deploy.dds.bench import bench_dds

@@ -56,6 +56,9 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-endpoint", help="loopback listen endpoint (default tcp/127.0.0.1:7450)")
     p.add_argument("--tick-decimation", type=int, default=1, help="publish every n-th tick (default 1 = 50 Hz)")
     p.add_argument("--no-keyboard", action="store_true", help="ignore the terminal's keys")
+    p.add_argument("--parallel-inference", action="store_true",
+                   help="run the tracker's graph on a worker thread beside the loop (identical results; faster "
+                        "only with a free core - compare with `bat-deploy bench`)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -89,6 +92,7 @@ def run_main(args: argparse.Namespace) -> int:
     """``bat-deploy --sim mujoco`` / ``--robot g1``."""
     from bat_deploy.bundle import load_bundle
     from bat_deploy.operators import OperatorOptions, OperatorStack
+    from bat_deploy.runtime import RunConfig
     from bat_deploy.session import SessionOptions, run_session
     from bat_deploy.switching import make_mode
     from bat_deploy.tasks import load_task
@@ -125,8 +129,8 @@ def run_main(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"bat-deploy: operators: {stack.describe()}", file=sys.stderr)
         summary = run_session(backend, bundle, task, [*operators, stack], opts, mode=mode, extra_sinks=stack.sinks,
-                              mjcf_path=str(args.mjcf) if args.mjcf else None,
-                              tasks={t.name: t for t in tasks})
+                              config=RunConfig(parallel_inference=args.parallel_inference),
+                              mjcf_path=str(args.mjcf) if args.mjcf else None, tasks={t.name: t for t in tasks})
     finally:
         stack.close()
     _print_summary(summary)
