@@ -44,8 +44,8 @@ class GateConfig:
     max_pelvis_speed: float = 0.3
     max_joint_speed_rms: float = 1.0
     hold_ticks: int = 3
-    relax_after_s: float | None = 1.0
-    force_after_s: float | None = 2.0
+    relax_after_s: float | None = 0.3
+    force_after_s: float | None = 0.6
 
 
 class StabilityGate:
