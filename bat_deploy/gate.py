@@ -15,6 +15,7 @@ identically on the robot and in simulation:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,11 +94,13 @@ class StabilityGate:
         self.both_feet_down = bool(self.feet_dz_m < self.cfg.feet_dz_m and level)
         np.add(d.xpos[lf], d.xpos[rf], out=self._mid)
         self._mid *= 0.5
+        mid, prev = self._mid, self._prev_mid
         if self._has_prev:
-            self.pelvis_speed = float(np.linalg.norm(self._mid[:2] - self._prev_mid[:2])) / self.dt
-        self._prev_mid[:] = self._mid
+            self.pelvis_speed = math.hypot(mid[0] - prev[0], mid[1] - prev[1]) / self.dt
+        prev[:] = mid
         self._has_prev = True
-        self.joint_speed_rms = float(np.sqrt(np.mean(np.square(state.dq))))
+        dq = state.dq
+        self.joint_speed_rms = math.sqrt(float(np.dot(dq, dq)) / dq.shape[0])
         ok = (self.both_feet_down and self.pelvis_speed < self.cfg.max_pelvis_speed
               and self.joint_speed_rms < self.cfg.max_joint_speed_rms)
         self._streak = self._streak + 1 if ok else 0
