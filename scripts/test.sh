@@ -6,7 +6,7 @@ bash scripts/setup.sh
 . .venv/bin/activate
 ruff check .
 set +e
-python -m pytest -q -p no:cacheprovider "$@"
+python -m pytest -p no:cacheprovider "$@"
 code=$?
 set -e
 if [ "$code" -eq 5 ]; then
