@@ -182,7 +182,7 @@ class OperatorInputs:
             out.stop |= req.stop
             out.estop |= req.estop
             out.reset |= req.reset
-            if req.cmd_vel_active:
+            if req.cmd_vel_active and not out.cmd_vel_active:  # a source polled earlier (the remote) wins
                 out.cmd_vel[:] = req.cmd_vel
                 out.cmd_vel_active = True
             if req.task is not None:

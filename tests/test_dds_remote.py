@@ -75,3 +75,28 @@ def test_remote_operator_feeds_the_runtime_request() -> None:
         req.clear()
     assert seen == [(False,) * 4, (True, False, False, False), (False,) * 4, (False, True, False, False),
                     (False, False, True, False), (False, False, False, True)]
+
+
+def test_sticks_drive_velocity_with_a_dead_band_and_the_remote_wins() -> None:
+    from bat_deploy.dds.remote import RemoteOperator, StickMapping
+    from bat_deploy.safety import OperatorRequest
+    from bat_deploy.state import RobotState
+
+    op, state, req = RemoteOperator(StickMapping(vx_max=0.6, vy_max=0.3, yaw_max=0.6, dead_band=0.1)), \
+        RobotState(29), OperatorRequest()
+    state.remote.sticks[:] = (0.05, -0.08, 0.02, 0.9)  # inside the dead band (ry is unused)
+    op.poll(state, 0, 0.0, req)
+    assert not req.cmd_vel_active
+    state.remote.sticks[:] = (-1.0, 1.0, 0.55, 0.0)  # full forward, full left, right stick half right
+    op.poll(state, 0, 0.0, req)
+    assert req.cmd_vel_active
+    np.testing.assert_allclose(req.cmd_vel, [0.6, 0.3, -0.3])
+    req.clear()
+    req.cmd_vel[:] = (0.1, 0.0, 0.0)
+    req.cmd_vel_active = True  # an earlier source already set a velocity this tick
+    op.poll(state, 0, 0.0, req)
+    np.testing.assert_allclose(req.cmd_vel, [0.1, 0.0, 0.0])
+    req.clear()
+    state.remote.sticks[:] = (np.nan, 2.0, 0.0, 0.0)  # garbage from a corrupt frame moves nothing
+    op.poll(state, 0, 0.0, req)
+    assert not req.cmd_vel_active

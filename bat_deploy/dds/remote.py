@@ -19,12 +19,18 @@ input         buttons     meaning
 
 Inputs are *levels* decoded from the key mask; :class:`RemoteEdges` turns them into rising edges (a held
 button fires once), which is what a state machine should act on.
+
+Sticks (:class:`StickMapping`): left stick forward/back = vx, left stick sideways = vy, right stick
+sideways = yaw rate, each with a dead band and scaled to a conservative maximum; outside the dead band they
+override the task's stand/walk velocity (dance segments ignore them), like the joystick walking mode of
+Unitree's own deploy examples. Centred sticks give control back to the task.
 """
 
 from __future__ import annotations
 
 import enum
 import struct
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -142,20 +148,65 @@ class RemoteEdges:
         self.stop = edge(STOP_KEYS) and not busy
 
 
+@dataclass(frozen=True)
+class StickMapping:
+    """Sticks -> velocity command (pelvis heading frame).
+
+    Attributes:
+        vx_max: Forward speed at full left stick forward (m/s).
+        vy_max: Lateral speed at full left stick left (m/s).
+        yaw_max: Yaw rate at full right stick left (rad/s).
+        dead_band: Stick deflection (of 1) below which an axis reads zero.
+    """
+
+    vx_max: float = 0.6
+    vy_max: float = 0.3
+    yaw_max: float = 0.6
+    dead_band: float = 0.1
+
+
 class RemoteOperator:
     """The wireless remote as an operator source of the runtime loop (``OperatorSource`` protocol):
     each tick, the key mask in ``state.remote.keys`` (decoded from lowstate) is turned into rising edges
     and OR-ed into the request: start -> ``start``, A -> ``run``, select -> ``stop``, L1+R1 -> ``estop``.
-    A stale state keeps the old mask, so no new edges appear from it."""
+    A stale state keeps the old mask, so no new edges appear from it. Deflected sticks set the request's
+    velocity (see :class:`StickMapping`); the remote is polled before keyboard and network, so the
+    operator holding it wins.
 
-    def __init__(self) -> None:
+    Args:
+        sticks: Stick mapping; None = sticks ignored.
+    """
+
+    def __init__(self, sticks: StickMapping | None = None) -> None:
         self.edges = RemoteEdges()
+        self.sticks = sticks if sticks is not None else StickMapping()
+        self._vel = np.zeros(3)
 
     def poll(self, state: RobotState, mode: int, t: float, req: OperatorRequest) -> None:
-        """OR this tick's remote edges into ``req`` (fields start, run, stop, estop)."""
+        """OR this tick's remote edges into ``req`` (fields start, run, stop, estop) and set its velocity
+        from deflected sticks."""
         e = self.edges
         e.update(state.remote.keys)
         req.start |= e.start
         req.run |= e.run
         req.stop |= e.stop
         req.estop |= e.estop
+        m = self.sticks
+        lx, ly, rx, _ry = state.remote.sticks
+        vel = self._vel
+        vel[0] = _axis(ly, m.dead_band) * m.vx_max
+        vel[1] = -_axis(lx, m.dead_band) * m.vy_max
+        vel[2] = -_axis(rx, m.dead_band) * m.yaw_max
+        if (vel[0] or vel[1] or vel[2]) and not req.cmd_vel_active:
+            req.cmd_vel[:] = vel
+            req.cmd_vel_active = True
+
+
+def _axis(value: float, dead_band: float) -> float:
+    """A stick axis with a dead band, rescaled so the output still spans [-1, 1]; non-finite -> 0."""
+    if not -1.5 < value < 1.5:  # also False for NaN
+        return 0.0
+    v = max(-1.0, min(1.0, float(value)))
+    if abs(v) <= dead_band:
+        return 0.0
+    return (abs(v) - dead_band) / (1.0 - dead_band) * (1.0 if v > 0 else -1.0)
