@@ -45,7 +45,7 @@ from bat_deploy.safety import (
     StateMachine,
 )
 from bat_deploy.state import RobotCommand, RobotState
-from bat_deploy.switching import AGILE, STABLE, DecisionMode, ScheduleMode, Switcher
+from bat_deploy.switching import AGILE, SLOTS, STABLE, DecisionMode, ScheduleMode, Switcher
 from bat_deploy.tasks import Task, TaskRunner
 from bat_deploy.tick_record import STAGES, RunSink, new_tick_record
 from robot_configs import MJCF_PATH
@@ -97,6 +97,8 @@ class RunConfig:
         parallel_inference: Run the agile tracker's graph on a worker thread while the stable
             controller's graph runs on the loop's thread (``bat_deploy.policy.parallel``); needs a second
             free core to pay off. Results are identical either way.
+        decision_period_ticks: A ``decision`` event (the switcher's proposal, choice, guard inputs) is
+            emitted every this many ticks during RUN (10 = 5 Hz at 50 Hz).
         inference_timeout_s: A worker that has not finished by then trips ``inference_error`` (latched
             for the rest of the process: the tracker is no longer run).
     """
@@ -110,6 +112,7 @@ class RunConfig:
     fall_is_fault: bool = True
     parallel_inference: bool = False
     inference_timeout_s: float = 0.05
+    decision_period_ticks: int = 10
 
 
 class Runtime:
@@ -157,7 +160,6 @@ class Runtime:
         self.falls: list[tuple[float, str]] = []
         self.switches: list[tuple[float, str, str]] = []
         self.stop_reason = ""
-        self._events: list[dict[str, Any]] = []
         self._q_ref = np.full(n, np.nan)
         outs = self.controllers[AGILE].policy.outputs
         self._ref_pos = outs["joint_pos"].reshape(-1) if "joint_pos" in outs else None
@@ -169,9 +171,18 @@ class Runtime:
 
     # ------------------------------------------------------------------------------------------------
     def _emit(self, event: dict[str, Any]) -> None:
-        self._events.append(event)
         for s in self.sinks:
             s.on_event(event)
+
+    def _emit_decision(self, t: float) -> None:
+        # One record per decision period (5 Hz) of what the switcher was asked and what it did, with the
+        # inputs of its guards; Omega and the learned signals stay None until a learned mode provides them.
+        sw, g = self.switcher, self.gate
+        self._emit({"t": t, "kind": "decision", "tick": self.tick, "omega": None, "signals": [None, None, None],
+                    "source": sw.mode.name, "choice": SLOTS[sw.last_want], "active": SLOTS[sw.active],
+                    "gated": sw.last_want != sw.active, "waited_s": sw.blocked_by_gate * self.dt,
+                    "gate": {"open": g.open, "feet_dz_m": g.feet_dz_m, "pelvis_speed": g.pelvis_speed,
+                             "joint_speed_rms": g.joint_speed_rms}})
 
     def _switch_to(self, slot: int, t: float) -> None:
         old, new = self.controllers[1 - slot], self.controllers[slot]
@@ -345,6 +356,8 @@ class Runtime:
                 new = self.switcher.step(desired)
                 if new is not None:
                     self._switch_to(new, t)
+                if self.tick % self.cfg.decision_period_ticks == 0:
+                    self._emit_decision(t)
             active = self.controllers[self.switcher.active]
             self.ctx.executed_action[:] = active.decoder.full
             self.ctx.policy_state[0] = min(1.0, self.switcher.dwell_ticks * self.dt / 5.0)

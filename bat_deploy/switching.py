@@ -78,6 +78,7 @@ class Switcher:
         blocked_by_gate: Ticks a wanted hand-over to pi_D has been waiting for the gate.
         relax_after_ticks: After waiting this long, both feet down is enough (speeds ignored); None = never.
         force_after_ticks: After waiting this long, hand over regardless; None = never.
+        last_want: The slot the mode proposed at its latest decision.
         last_reason: Why the latest switch was allowed (``mode``, ``gate``, ``gate wait: feet down``,
             ``gate wait: forced``).
 
@@ -97,6 +98,7 @@ class Switcher:
     blocked_by_gate: int = 0
     relax_after_ticks: int | None = None
     force_after_ticks: int | None = None
+    last_want: int = STABLE
     last_reason: str = ""
     _tick: int = 0
 
@@ -107,6 +109,7 @@ class Switcher:
         if self._tick % self.mode.period_ticks:
             return None
         want = self.mode.propose(desired_by_task, self.active)
+        self.last_want = want
         if want == self.active:
             self.blocked_by_gate = 0
             return None

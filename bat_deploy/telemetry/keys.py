@@ -18,8 +18,9 @@ key                        direction  payload
 
 A decision event (``RunSink.on_event`` from the loop, every switcher decision, 5 Hz) is expected as
 ``{"t": s, "kind": "decision", "tick": n, "omega": float|None, "signals": [pi_sw_entropy, token_kl,
-option_entropy], "source": "pi_sw"|"p_phi", "choice": "pi_d"|"pi_c", "gated": bool}``; the monitor shows
-``choice``, ``source`` and ``gated``, the recorder writes it to ``/bat/decisions``.
+option_entropy], "source": "pi_sw"|"p_phi"|<mode name>, "choice": "pi_d"|"pi_c", "active": ..., "gated": bool,
+"waited_s": s, "gate": {...}}``; ``omega``/``signals`` are null for modes without learned signals (schedule,
+fixed). The monitor shows ``choice``, ``source`` and ``gated``, the recorder writes it to ``/bat/decisions``.
 """
 
 from __future__ import annotations
