@@ -1,4 +1,5 @@
-"""Regenerate the screenshots in docs/: the bat-monitor view of a live (synthetic) run, and report plots.
+"""Regenerate the screenshots in docs/: the bat-monitor view of a live synthetic run (with learned-switcher
+signals) and of a real MuJoCo run of the default task (``monitor_sim.png``), and report plots.
 
     PYTHONPATH=. python docs/make_screenshots.py
 
@@ -95,6 +96,28 @@ def monitor_screenshot(path: Path) -> Path:
     return rich_to_png(frame, path)
 
 
+def sim_monitor_screenshot(path: Path, at_s: float = 27.0) -> Path:
+    """The bat-monitor view of a real run: ``bat-deploy --sim mujoco --telemetry --realtime`` (the default
+    task) watched over loopback zenoh, captured ``at_s`` seconds after the client connected (mid-dance)."""
+    ep = free_loopback_endpoint()
+    tmp = Path(tempfile.mkdtemp())
+    env = dict(os.environ, PYTHONPATH=str(DOCS.parent))
+    client = TelemetryClient(endpoint=ep, retry_s=0.05).start()
+    proc = subprocess.Popen([sys.executable, "-m", "bat_deploy.cli", "--sim", "mujoco", "--telemetry", "--realtime",
+                             "--zenoh-endpoint", ep, "--runs", str(tmp), "--quiet", "--no-record"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        client.wait_connected(30.0)
+        time.sleep(at_s)
+        frame = render(client.model.snapshot(), "g1", ep, "")
+    finally:
+        proc.kill()
+        proc.wait()
+        client.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+    return rich_to_png(frame, path)
+
+
 def report_screenshots(out: Path) -> dict[str, str]:
     tmp = Path(tempfile.mkdtemp())
     rec = McapRecorder(tmp / "run.mcap", 29, capacity=4000)
@@ -125,5 +148,6 @@ def sim_report_screenshots(out: Path) -> dict[str, str]:
 
 if __name__ == "__main__":
     print(monitor_screenshot(DOCS / "monitor.png"))
+    print(sim_monitor_screenshot(DOCS / "monitor_sim.png"))
     print(report_screenshots(DOCS / "report"))
     print(sim_report_screenshots(DOCS / "report_sim"))
