@@ -18,7 +18,8 @@ What it does, like the robot and Unitree's simulator (domain 1 on ``lo`` by defa
 
 Remote: terminal keys ``s`` start, ``a`` A, ``d`` select, ``e``/space L1+R1 (e-stop), ``b`` release band,
 arrows left stick; for unattended runs ``--remote-script "start@2,A@5"`` presses named buttons
-(see :func:`bat_deploy.dds.remote.parse_keys`; chords as ``L1+R1``) at simulated seconds for 0.2 s.
+(see :func:`bat_deploy.dds.remote.parse_keys`; chords as ``L1+R1``) at simulated seconds for 0.2 s, and
+``ly=0.5@8+3`` holds a stick (lx, ly, rx, ry) at a value from 8 s for 3 s.
 Faults for tests: ``--fault-script "silence@8+1,badcrc@9+0.2,mode_machine@10=6"`` (stop publishing, corrupt
 CRCs, change ``mode_machine`` at simulated seconds; ``+D`` duration in s, default to the end).
 
@@ -59,11 +60,29 @@ PRESS_HOLD_S = 0.2
 """How long a scripted or keyboard press is held (s): several 50 Hz control ticks."""
 
 
+STICK_AXES = ("lx", "ly", "rx", "ry")
+"""Stick names in :attr:`bat_deploy.state.RemoteState.sticks` order."""
+
+
+@dataclass(frozen=True)
+class StickHold:
+    """A scripted stick deflection: ``value`` (-1..1) on ``axis`` (index into :data:`STICK_AXES`) from
+    ``at_s`` for ``hold_s`` seconds of simulated time."""
+
+    axis: int
+    value: float
+    at_s: float
+    hold_s: float
+
+
 def parse_remote_script(spec: str, field: str = "--remote-script") -> list[Press]:
-    """``"start@2,A@5,L1+R1@9"`` -> presses at simulated seconds (each held :data:`PRESS_HOLD_S`)."""
+    """``"start@2,A@5,L1+R1@9"`` -> presses at simulated seconds (each held :data:`PRESS_HOLD_S`). Stick
+    items (``ly=0.5@6+3``) are left to :func:`parse_stick_script`."""
     presses = []
     for item in filter(None, (s.strip() for s in spec.split(","))):
         name, sep, at = item.partition("@")
+        if "=" in name:
+            continue
         try:
             if not sep:
                 raise ValueError("missing '@SECONDS'")
@@ -72,6 +91,29 @@ def parse_remote_script(spec: str, field: str = "--remote-script") -> list[Press
             raise ConfigError("command line", field,
                               f"expected BUTTON@SECONDS[,...] like 'start@2,A@5', got {item!r} ({exc})") from None
     return presses
+
+
+def parse_stick_script(spec: str, field: str = "--remote-script") -> list[StickHold]:
+    """The stick items of a remote script: ``AXIS=VALUE@SECONDS+DURATION`` (axis lx, ly, rx or ry; value in
+    [-1, 1]), e.g. ``ly=0.5@6+3`` holds the left stick half forward from 6 s to 9 s."""
+    holds = []
+    for item in filter(None, (s.strip() for s in spec.split(","))):
+        name, sep, when = item.partition("@")
+        if "=" not in name:
+            continue
+        axis, _, value = name.partition("=")
+        at, plus, dur = when.partition("+")
+        try:
+            if axis not in STICK_AXES:
+                raise ValueError(f"unknown stick {axis!r}; expected one of {', '.join(STICK_AXES)}")
+            v = float(value)
+            if not (sep and plus) or not -1.0 <= v <= 1.0:
+                raise ValueError("expected a value in [-1, 1], '@SECONDS' and '+DURATION'")
+            holds.append(StickHold(STICK_AXES.index(axis), v, float(at), float(dur)))
+        except ValueError as exc:
+            raise ConfigError("command line", field,
+                              f"expected AXIS=VALUE@SECONDS+DURATION like 'ly=0.5@6+3', got {item!r} ({exc})") from None
+    return holds
 
 
 @dataclass(frozen=True)
@@ -134,7 +176,7 @@ class DdsSimulator:
         table: Joint table (motor slots, effort limits). mjcf_path: MJCF (default: the project's G1).
         physics_hz, lowstate_hz: Rates; ``physics_hz`` must be a whole multiple of ``lowstate_hz``.
         mode_machine: Reported in lowstate; commands must echo it.
-        presses: Scripted remote presses. faults: Scripted wire faults.
+        presses: Scripted remote presses. sticks: Scripted stick holds. faults: Scripted wire faults.
         elastic_band: Hold the pelvis in a gantry until A is first pressed.
         sport_mode: Start with a built-in controller active (released via motion_switcher).
         log: Where messages go.
@@ -143,8 +185,8 @@ class DdsSimulator:
     def __init__(self, interface: str = "lo", domain: int = 1, *, table: JointTable = G1_29DOF,
                  mjcf_path: str | Path | None = None, physics_hz: float = 500.0, lowstate_hz: float = 500.0,
                  mode_machine: int = 5, presses: Sequence[Press] = (), faults: Sequence[WireFault] = (),
-                 elastic_band: bool = False, sport_mode: bool = False, port_base: int = DEFAULT_PORT_BASE,
-                 log=None) -> None:
+                 sticks: Sequence[StickHold] = (), elastic_band: bool = False, sport_mode: bool = False,
+                 port_base: int = DEFAULT_PORT_BASE, log=None) -> None:
         ratio = physics_hz / lowstate_hz
         if lowstate_hz <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError("command line", "--lowstate-hz",
@@ -153,6 +195,7 @@ class DdsSimulator:
         self.publish_every = round(ratio)
         self.mode_machine = int(mode_machine)
         self.presses = list(presses)
+        self.stick_holds = list(sticks)
         self.faults = list(faults)
         self.counters = SimCounters()
         self._log = log or (lambda msg: print(f"bat-sim: {msg}", file=sys.stderr, flush=True))
@@ -267,6 +310,11 @@ class DdsSimulator:
                       math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))),
                       math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
         keys = self._keys_at(t)
+        for h in self.stick_holds:
+            if h.at_s <= t < h.at_s + h.hold_s:
+                self._sticks[h.axis] = h.value
+            elif t >= h.at_s + h.hold_s and self._sticks[h.axis] == h.value:
+                self._sticks[h.axis] = 0.0  # released (centred) when the hold ends
         if keys != self._keys_sent or not np.array_equal(self._sticks, self._sticks_sent):
             encode_remote(keys, self._sticks, enc.remote)
             if keys & Key.A and not self._a_seen:
@@ -328,7 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--physics-hz", type=float, default=500.0, help="physics rate (Hz, >= 200)")
     ap.add_argument("--lowstate-hz", type=float, default=500.0, help="rt/lowstate rate (Hz)")
     ap.add_argument("--mode-machine", type=int, default=5, help="mode_machine the robot reports")
-    ap.add_argument("--remote-script", default="", help='scripted remote presses, e.g. "start@2,A@5"')
+    ap.add_argument("--remote-script", default="",
+                    help='scripted remote presses and stick holds, e.g. "start@2,A@5,ly=0.5@8+3"')
     ap.add_argument("--fault-script", default="", help='wire faults, e.g. "silence@8+1,mode_machine@10=6"')
     ap.add_argument("--elastic-band", action="store_true", help="hold the pelvis in a gantry until A")
     ap.add_argument("--sport-mode", action="store_true",
@@ -348,6 +397,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sim = DdsSimulator(args.interface, args.domain, mjcf_path=args.mjcf, physics_hz=args.physics_hz,
                            lowstate_hz=args.lowstate_hz, mode_machine=args.mode_machine,
                            presses=parse_remote_script(args.remote_script),
+                           sticks=parse_stick_script(args.remote_script),
                            faults=parse_fault_script(args.fault_script), elastic_band=args.elastic_band,
                            sport_mode=args.sport_mode, port_base=args.port_base)
     except BatDeployError as err:

@@ -20,9 +20,17 @@ from bat_deploy.dds.remote import Key, RemoteOperator
 from bat_deploy.dds.transport import RawReader, RawWriter, close_participant, open_participant
 from bat_deploy.dds.unitree_hg import TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_
 from bat_deploy.errors import ConfigError
+from bat_deploy.recording.reader import read_run
 from bat_deploy.state import RobotCommand, RobotState
 from robot_configs import G1_29DOF
-from sim2sim.dds_sim import DdsSimulator, main, parse_fault_script, parse_remote_script
+from sim2sim.dds_sim import (
+    DdsSimulator,
+    StickHold,
+    main,
+    parse_fault_script,
+    parse_remote_script,
+    parse_stick_script,
+)
 
 PORT_BASE = private_port_base()  # parallel runs never discover each other
 ROOT = Path(__file__).resolve().parents[1]
@@ -237,6 +245,24 @@ def test_terminal_keys_press_remote_buttons() -> None:
         sim.close()
 
 
+def _robot_against_bat_sim(tmp_path: Path, domain: int, remote_script: str, *cli: str) -> dict:
+    """``bat-deploy --robot g1 --interface lo`` (extra ``cli`` arguments) against ``bat-sim`` with a gantry and
+    ``remote_script``; returns bat-sim's ground truth. The robot run must exit 0."""
+    sim_json = tmp_path / "sim.json"
+    sim = subprocess.Popen([sys.executable, "-m", "sim2sim.dds_sim", "--domain", str(domain), "--elastic-band",
+                            "--remote-script", remote_script, "--duration", "40", "--summary-json", str(sim_json)],
+                           cwd=ROOT)
+    try:
+        robot = subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--robot", "g1", "--interface", "lo",
+                                "--domain", str(domain), "--summary", str(tmp_path / "robot.json"), *cli],
+                               cwd=ROOT, capture_output=True, text=True, timeout=90)
+    finally:
+        sim.terminate()
+        sim.wait(timeout=20)
+    assert robot.returncode == 0, robot.stderr[-3000:]
+    return json.loads(sim_json.read_text())
+
+
 def test_cli_robot_g1_on_lo_matches_sim_mujoco(tmp_path) -> None:
     """``bat-deploy --robot g1 --interface lo`` against ``bat-sim``, started by the simulated remote, has
     the same per-segment success as ``bat-deploy --sim mujoco`` on the same task."""
@@ -245,18 +271,7 @@ def test_cli_robot_g1_on_lo_matches_sim_mujoco(tmp_path) -> None:
                     "  - {kind: walk, duration_s: 2.5, vx: 0.4}\n")
     domain = 100 + os.getpid() % 100  # default port base (the CLI's): keep parallel runs apart by domain
     common = ["--task", str(task), "--runs", str(tmp_path / "runs"), "--quiet", "--no-record"]
-    sim_json = tmp_path / "sim.json"
-    sim = subprocess.Popen([sys.executable, "-m", "sim2sim.dds_sim", "--domain", str(domain), "--elastic-band",
-                            "--remote-script", "start@1,A@4.5", "--duration", "40", "--summary-json",
-                            str(sim_json)], cwd=ROOT)
-    try:
-        robot = subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--robot", "g1", "--interface", "lo",
-                                "--domain", str(domain), "--summary", str(tmp_path / "robot.json"), *common],
-                               cwd=ROOT, capture_output=True, text=True, timeout=90)
-    finally:
-        sim.terminate()
-        sim.wait(timeout=20)
-    assert robot.returncode == 0, robot.stderr[-3000:]
+    ground_truth = _robot_against_bat_sim(tmp_path, domain, "start@1,A@4.5", *common)
     mujoco = subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--sim", "mujoco", "--summary",
                              str(tmp_path / "mujoco.json"), *common], cwd=ROOT, capture_output=True, text=True,
                             timeout=90)
@@ -266,5 +281,20 @@ def test_cli_robot_g1_on_lo_matches_sim_mujoco(tmp_path) -> None:
     assert over_dds["backend"] == f"g1-dds (lo, domain {domain})" and over_dds["stop_reason"] == "task complete"
     assert [s["success"] for s in over_dds["segments"]] == [s["success"] for s in in_proc["segments"]]
     assert all(s["success"] for s in over_dds["segments"])
-    ground_truth = json.loads(sim_json.read_text())
     assert ground_truth["min_base_height_controlled_m"] > 0.6 and ground_truth["final_base_pos_w"][0] > 0.5
+
+
+def test_remote_stick_walks_the_robot_over_dds(tmp_path) -> None:
+    """The operator's left stick on the (simulated) G1 remote walks the robot through ``bat-deploy --robot
+    g1 --interface lo``: the task only stands; the stick held forward for 4 s moves the pelvis forward."""
+    assert parse_stick_script("start@1,ly=0.5@6+3") == [StickHold(1, 0.5, 6.0, 3.0)]
+    with pytest.raises(ConfigError, match="AXIS=VALUE@SECONDS"):
+        parse_stick_script("lz=0.5@6+3")
+    task = tmp_path / "task.yaml"
+    task.write_text("name: stick\nsegments:\n  - {kind: stand, duration_s: 9}\n")
+    ground_truth = _robot_against_bat_sim(tmp_path, 100 + (os.getpid() + 37) % 100, "start@1,A@4.5,ly=1@6+4",
+                                          "--task", str(task), "--runs", str(tmp_path / "runs"), "--quiet")
+    assert ground_truth["final_base_pos_w"][0] > 1.0  # ~4 s at up to 0.6 m/s, from a stand-only task
+    assert ground_truth["min_base_height_controlled_m"] > 0.6
+    ticks = read_run(next((tmp_path / "runs").glob("*/run.mcap"))).ticks
+    assert ticks["cmd_vel"][:, 0].max() > 0.55 and ticks["cmd_vel"][-1, 0] == 0.0
