@@ -181,6 +181,8 @@ class OperatorInputs:
             out.run |= req.run
             out.stop |= req.stop
             out.estop |= req.estop
+            if req.estop and not out.estop_source:
+                out.estop_source = req.estop_source
             out.reset |= req.reset
             if req.cmd_vel_active and not out.cmd_vel_active:  # a source polled earlier (the remote) wins
                 out.cmd_vel[:] = req.cmd_vel

@@ -92,6 +92,12 @@ class OperatorStack:
                          f"{', authenticated' if info.authenticated else ''})")
         return "; ".join(parts) or "no keyboard (stdin is not a terminal), no network link"
 
+    def record_to(self, sink: RunSink) -> None:
+        """Also hand every network command acknowledgement (accepted or refused) to ``sink`` (the run's
+        recorder), so the record shows who commanded what."""
+        if self.link is not None:
+            self.link.commands.event_sinks.append(sink)
+
     def poll(self, state: RobotState, mode: int, t: float, req: OperatorRequest) -> None:
         """OR this tick's keyboard/network requests into ``req`` (non-blocking, no allocation)."""
         self.inputs.poll(state, mode, t, req)

@@ -99,6 +99,7 @@ class OperatorRequest:
         """Reset every per-tick request (called after each tick; allocates nothing)."""
         self.start = self.run = self.stop = self.estop = self.reset = False
         self.estop_new = self.cmd_vel_active = False
+        self.estop_source = ""
         self.task = None
 
 
@@ -151,7 +152,7 @@ class StateMachine:
     def handle(self, req: OperatorRequest, state: RobotState, t: float) -> None:
         """Apply operator requests (e-stop first; it overrides everything)."""
         if req.estop:
-            self.trip("operator_estop", t)
+            self.trip("operator_estop", t, f"from {req.estop_source}" if req.estop_source else "")
             return
         if req.stop and self.mode != PASSIVE:
             self.trip("operator_stop", t)

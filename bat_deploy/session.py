@@ -77,7 +77,12 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
     if opts.record:
         from bat_deploy.recording.mcap_recorder import McapRecorder
 
-        sinks.append(McapRecorder(run_dir / "run.mcap", bundle.robot.num_joints))
+        recorder = McapRecorder(run_dir / "run.mcap", bundle.robot.num_joints)
+        sinks.append(recorder)
+        for op in operators:  # operator sources that take commands over the network record their acks
+            record_to = getattr(op, "record_to", None)
+            if record_to is not None:
+                record_to(recorder)
     progress_hook = None
     progress_ctx = None
     if opts.progress:

@@ -70,8 +70,11 @@ def test_network_velocity_task_selection_and_estop(tmp_path: Path) -> None:
     assert proc.returncode == 1, out  # an e-stopped run is not a success
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["task"] == "task-b"
-    assert summary["stop_reason"].startswith("DAMP: operator_estop")
+    assert summary["stop_reason"] == "DAMP: operator_estop: from zenoh"
     run = read_run(next((tmp_path / "runs").glob("*/run.mcap")))
+    acks = [e for e in run.events if e.get("kind") == "command"]  # who commanded what is in the record
+    assert {"task", "cmd_vel", "estop"} <= {e["name"] for e in acks} and all(
+        e["accepted"] for e in acks if e["name"] != "task")
     task_events = [e for e in run.events if e.get("kind") == "task"]
     assert [(e["name"], e["accepted"]) for e in task_events] == [("task-b", True), ("task-a", False)]
     assert "outside RUN" in task_events[1]["reason"]
@@ -105,3 +108,5 @@ def test_commands_refused_unless_enabled_but_estop_always_honoured(tmp_path: Pat
     assert summary["stop_reason"].startswith("DAMP: operator_estop"), out
     run = read_run(next((tmp_path / "runs").glob("*/run.mcap")))
     assert not np.any(run.ticks["cmd_vel"][:, 0])  # the refused velocity never reached the loop
+    refused = {e["name"] for e in run.events if e.get("kind") == "command" and not e["accepted"]}
+    assert refused == {"stop", "cmd_vel"}

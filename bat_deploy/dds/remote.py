@@ -190,7 +190,9 @@ class RemoteOperator:
         req.start |= e.start
         req.run |= e.run
         req.stop |= e.stop
-        req.estop |= e.estop
+        if e.estop:
+            req.estop = True
+            req.estop_source = req.estop_source or "remote"
         m = self.sticks
         lx, ly, rx, _ry = state.remote.sticks
         vel = self._vel
