@@ -13,6 +13,7 @@ kd = ``damp_kd`` — latched: only ``reset`` leaves it, to PASSIVE, and never re
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -131,6 +132,8 @@ class StateMachine:
         self._cos_tilt = float(np.cos(self.cfg.max_tilt_rad))
         self._lo = self.joints.pos_lower - self.cfg.joint_limit_margin_rad
         self._hi = self.joints.pos_upper + self.cfg.joint_limit_margin_rad
+        self._below = np.zeros(self.joints.num_joints, dtype=bool)
+        self._above = np.zeros(self.joints.num_joints, dtype=bool)
 
     @property
     def mode_name(self) -> str:
@@ -192,8 +195,11 @@ class StateMachine:
             self.trip("excessive_tilt", t, f"pelvis tilt {np.degrees(np.arccos(max(-1.0, min(1.0, up_z)))):.0f} deg")
             return
         q = state.q
-        if (q < self._lo).any() or (q > self._hi).any():
-            bad = int(np.argmax((q < self._lo) | (q > self._hi)))
+        below, above = self._below, self._above
+        np.less(q, self._lo, out=below)
+        np.greater(q, self._hi, out=above)
+        if below.any() or above.any():
+            bad = int(np.argmax(below | above))
             self.trip("joint_out_of_limits", t, f"{self.joints.names[bad]} at {q[bad]:.2f} rad")
 
     def note_overrun(self, overrun: bool, t: float) -> None:
@@ -216,7 +222,7 @@ class StateMachine:
         cmd.dq_target.fill(0.0)
         cmd.tau_ff.fill(0.0)
         if m == RUN:
-            if not np.isfinite(policy_target).all():
+            if not math.isfinite(float(policy_target.sum())):  # no temporary array
                 self.trip("non_finite_action", t)
                 cmd.set_damping(self.cfg.damp_kd, state.q)
                 return

@@ -7,6 +7,7 @@ Frames: the IMU is the pelvis IMU; ``imu_quat_wxyz`` rotates pelvis-frame vector
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,13 +88,11 @@ class RobotState:
         self.tau_est = np.zeros(self.num_joints)
 
     def is_finite(self) -> bool:
-        """True when every measured field is finite (checked every tick before use)."""
-        return bool(
-            np.isfinite(self.q).all()
-            and np.isfinite(self.dq).all()
-            and np.isfinite(self.imu_quat_wxyz).all()
-            and np.isfinite(self.gyro).all()
-        )
+        """True when every measured field is finite (checked every tick before use). Sums instead of
+        ``np.isfinite(...).all()`` so no temporary array is made: a NaN or inf anywhere makes the sum
+        non-finite (and so would values near 1e308, which no joint or IMU reading can be)."""
+        return math.isfinite(float(self.q.sum()) + float(self.dq.sum()) + float(self.imu_quat_wxyz.sum())
+                             + float(self.gyro.sum()))
 
 
 @dataclass

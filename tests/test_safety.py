@@ -121,3 +121,14 @@ def test_tilt_trips_damp():
     st.imu_quat_wxyz[:] = (np.cos(0.6), np.sin(0.6), 0, 0)  # 69 degrees of roll
     sm.check_state(True, st, 0.1)
     assert sm.mode == DAMP and sm.reason.startswith("excessive_tilt")
+
+
+@pytest.mark.parametrize("field", ["q", "dq", "imu_quat_wxyz", "gyro"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_any_non_finite_reading_is_caught(field, bad):
+    st = RobotState(29)
+    st.q[:] = G1_29DOF.default_pose
+    st.imu_quat_wxyz[:] = (1.0, 0.0, 0.0, 0.0)
+    assert st.is_finite()
+    getattr(st, field)[-1] = bad
+    assert not st.is_finite()
