@@ -40,7 +40,8 @@ class TraceSink:
             self.truncated = True
 
     def on_event(self, event: dict[str, Any]) -> None:
-        self.events.append(event)
+        if event.get("kind") != "decision":  # 5 Hz decisions are the recorder's; keep the rare events only
+            self.events.append(event)
 
     def close(self) -> None:
         pass
