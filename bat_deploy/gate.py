@@ -68,6 +68,15 @@ class StabilityGate:
                                for n in joints.names])
         self._feet = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, b)
                       for b in ("left_ankle_roll_link", "right_ankle_roll_link")]
+        # Views into MjData (valid for the life of ``data``): no array objects are made per tick.
+        d = self.data
+        start = int(self._qadr[0])
+        contiguous = bool(np.array_equal(self._qadr, np.arange(start, start + len(self._qadr))))
+        self._q_view = d.qpos[start:start + len(self._qadr)] if contiguous else None
+        self._base_pos, self._base_quat = d.qpos[0:3], d.qpos[3:7]
+        lf, rf = self._feet
+        self._lpos, self._rpos = d.xpos[lf], d.xpos[rf]
+        self._lmat, self._rmat = d.xmat[lf], d.xmat[rf]
         self._prev_mid = np.zeros(3)
         self._mid = np.zeros(3)
         self._has_prev = False
@@ -82,17 +91,19 @@ class StabilityGate:
     def update(self, state: RobotState) -> bool:
         """Recompute the gate from ``state``; returns :attr:`open`."""
         d = self.data
-        d.qpos[0:3] = 0.0
-        d.qpos[3:7] = state.imu_quat_wxyz
-        d.qpos[self._qadr] = state.q
+        self._base_pos.fill(0.0)
+        self._base_quat[:] = state.imu_quat_wxyz
+        if self._q_view is not None:
+            np.copyto(self._q_view, state.q)
+        else:
+            d.qpos[self._qadr] = state.q
         mujoco.mj_kinematics(self.model, d)
-        lf, rf = self._feet
-        zl, zr = d.xpos[lf, 2], d.xpos[rf, 2]
-        self.feet_dz_m = abs(zl - zr)
+        lpos, rpos = self._lpos, self._rpos
+        self.feet_dz_m = abs(float(lpos[2]) - float(rpos[2]))
         # sole level: body z axis of each foot close to world z (xmat row-major, element [2,2])
-        level = d.xmat[lf, 8] > self._cos_tilt and d.xmat[rf, 8] > self._cos_tilt
+        level = self._lmat[8] > self._cos_tilt and self._rmat[8] > self._cos_tilt
         self.both_feet_down = bool(self.feet_dz_m < self.cfg.feet_dz_m and level)
-        np.add(d.xpos[lf], d.xpos[rf], out=self._mid)
+        np.add(lpos, rpos, out=self._mid)
         self._mid *= 0.5
         mid, prev = self._mid, self._prev_mid
         if self._has_prev:
