@@ -348,8 +348,12 @@ def check_bundle(bundle: str | None, robot: str | None = None, runs: int = 200, 
     return str(manifest_path), report
 
 
-def check_main(bundle: str | None, robot: str | None, *, console: Any = None, runs: int = 200) -> int:
-    """``bat-deploy check``: print the report as a table; 0 when clean, 1 when any check failed."""
+def check_main(bundle: str | None, robot: str | None, *, console: Any = None, runs: int = 200,
+               interface: str | None = None, domain: int | None = None, link_s: float = 2.0,
+               port_base: int | None = None) -> int:
+    """``bat-deploy check``: print the report as a table; 0 when clean, 1 when any check failed. With
+    ``interface``, also the pre-flight check of the G1 link on that NIC (``bat_deploy.dds.link_check``;
+    nothing is published)."""
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
@@ -357,6 +361,12 @@ def check_main(bundle: str | None, robot: str | None, *, console: Any = None, ru
     if console is None:  # piped or captured output gets a table wide enough not to wrap
         console = Console() if sys.stdout.isatty() else Console(width=160)
     label, report = check_bundle(bundle, robot, runs)
+    if interface is not None:
+        from bat_deploy.dds.link_check import check_link
+
+        dom = domain if domain is not None else (1 if interface == "lo" else 0)
+        with console.status(f"listening to the G1 on {interface}, domain {dom} ..."):
+            check_link(interface, dom, get_robot(robot or "g1"), report.add, seconds=link_s, port_base=port_base)
     style = {OK: "green", WARN: "yellow", FAIL: "bold red"}
     t = Table(title=f"bat-deploy check {label}" + (f" --robot {robot}" if robot else ""), show_lines=False)
     for col in ("subject", "check", "result", "detail"):
@@ -371,5 +381,6 @@ def check_main(bundle: str | None, robot: str | None, *, console: Any = None, ru
         for i, f in enumerate(problems, 1):
             console.print(f"  {i}. {escape(f'[{f.subject}] {f.check}: {f.detail}')}")
         return 1
-    console.print(f"[green]bundle OK[/] ({len(report.findings)} checks, {warns} warning(s))")
+    what = "bundle and link OK" if interface is not None else "bundle OK"
+    console.print(f"[green]{what}[/] ({len(report.findings)} checks, {warns} warning(s))")
     return 0

@@ -3,7 +3,7 @@
     bat-deploy --sim mujoco [--task FILE] [--bundle DIR] [--summary PATH] [--viewer] [--realtime]
     bat-deploy --robot g1 --interface IF [--domain N] [--bundle DIR] [--task FILE]
     ... [--telemetry] [--commands] [--zenoh-config FILE]   (operator link over zenoh; see bat-monitor)
-    bat-deploy check [BUNDLE] [--robot g1]
+    bat-deploy check [BUNDLE] [--robot g1] [--interface IF [--domain N]]
     bat-deploy report RUN
     bat-deploy bench [--json PATH]
 
@@ -165,6 +165,9 @@ def _subcommand(name: str, argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="bat-deploy check", description="Validate a bundle without moving anything.")
     p.add_argument("bundle", nargs="?", type=Path, help="bundle folder (default: the holosoma pair)")
     p.add_argument("--robot", choices=["g1"], help="also require everything to be available on the real robot")
+    p.add_argument("--interface", help="also check the G1 link on this NIC (lowstate rate, CRC, mode_machine, "
+                                       "joints, IMU, remote; nothing is published); lo for bat-sim")
+    p.add_argument("--domain", type=int, default=None, help="DDS domain of the link check (default 0; 1 on lo)")
     a = p.parse_args(argv)
     try:
         from bat_deploy.check import check_main
@@ -174,7 +177,8 @@ def _subcommand(name: str, argv: list[str]) -> int:
         b = load_bundle(a.bundle)
         print(f"bundle {b.name}: OK ({', '.join(b.controllers)})")
         return 0
-    return check_main(str(a.bundle) if a.bundle else None, a.robot)
+    return check_main(str(a.bundle) if a.bundle else None, a.robot or ("g1" if a.interface else None),
+                      interface=a.interface, domain=a.domain)
 
 
 if __name__ == "__main__":

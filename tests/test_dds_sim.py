@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from bat_deploy.check import check_main
 from bat_deploy.dds.codec import LowCmdEncoder, LowStateDecoder
 from bat_deploy.dds.config import private_port_base
 from bat_deploy.dds.g1_backend import G1DdsBackend
@@ -298,3 +299,26 @@ def test_remote_stick_walks_the_robot_over_dds(tmp_path) -> None:
     assert ground_truth["min_base_height_controlled_m"] > 0.6
     ticks = read_run(next((tmp_path / "runs").glob("*/run.mcap"))).ticks
     assert ticks["cmd_vel"][:, 0].max() > 0.55 and ticks["cmd_vel"][-1, 0] == 0.0
+
+
+def test_link_check_reports_a_healthy_link_and_publishes_nothing(capsys) -> None:
+    """``bat-deploy check --interface lo`` against bat-sim: the pre-flight rows are all OK (the remote is
+    pressed during the check), and the robot never received a command."""
+    sim = SimThread(27, 4.0, presses=parse_remote_script("A@1.5"))
+    try:
+        code = check_main(None, "g1", interface="lo", domain=27, link_s=1.5, port_base=PORT_BASE)
+    finally:
+        sim.join()
+    out = capsys.readouterr().out
+    assert code == 0, out
+    for row in ("lowstate rate", "CRC", "mode_machine", "robot tick", "joint readings", "IMU", "wireless remote"):
+        assert row in out
+    assert "bundle and link OK" in out
+    assert sim.sim.counters.commands == 0
+
+
+def test_link_check_without_a_robot_names_the_problem(capsys) -> None:
+    code = check_main(None, "g1", interface="lo", domain=28, link_s=0.5, port_base=PORT_BASE)
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "no valid rt/lowstate" in out and "domain 28" in out
