@@ -100,7 +100,7 @@ class RunConfig:
         decision_period_ticks: A ``decision`` event (the switcher's proposal, choice, guard inputs) is
             emitted every this many ticks during RUN (10 = 5 Hz at 50 Hz).
         inference_timeout_s: A worker that has not finished by then trips ``inference_error`` (latched
-            for the rest of the process: the tracker is no longer run).
+            for the rest of the process: the tracker is no longer run); at least 1 s in lockstep simulation.
     """
 
     max_s: float = 600.0
@@ -276,6 +276,8 @@ class Runtime:
         deadline = t_start
         damp_since: float | None = None
         vel = self.ctx.command.vel
+        # lockstep simulation has no deadline: a worker starved by a loaded machine is not a fault there
+        infer_timeout = self.cfg.inference_timeout_s if be.realtime else max(1.0, self.cfg.inference_timeout_s)
         while True:
             t0 = perf()
             fresh = be.read(self.state)
@@ -324,7 +326,7 @@ class Runtime:
                 worker.submit()
                 pd.infer()
                 t5 = perf()
-                if not worker.wait(self.cfg.inference_timeout_s):
+                if not worker.wait(infer_timeout):
                     err = worker.error
                     self._inference_failed = f"pi_c inference failed: {err!r}" if err else "pi_c inference timed out"
                     self._worker = None
