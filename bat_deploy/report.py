@@ -304,14 +304,44 @@ def _print_summary(summary: dict[str, Any]) -> None:
     Console().print(table)
 
 
+def _main_compare(args: argparse.Namespace) -> int:
+    from bat_deploy.compare import compare_runs, plot_compare, print_compare
+
+    try:
+        cmp = compare_runs(args.run, args.compare)
+    except BatDeployError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return e.exit_code
+    if not args.no_plots:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        out = Path(args.out) if args.out else default_report_dir(Path(cmp["a"]["path"]))
+        cmp["plot"] = str(plot_compare(cmp, out / "compare.png"))
+    cmp.pop("_series")
+    if args.json:
+        print(json.dumps(cmp, indent=2))
+    else:
+        print_compare(cmp)
+        if "plot" in cmp:
+            print(f"plot: {cmp['plot']}")
+    return 0
+
+
 def main_report(argv: Sequence[str] | None = None) -> int:
-    """CLI entry of ``bat-deploy report RUN [--out DIR] [--json] [--no-plots]``; returns the exit code."""
+    """CLI entry of ``bat-deploy report RUN [--out DIR] [--json] [--no-plots] [--compare OTHER]``; returns the
+    exit code."""
     parser = argparse.ArgumentParser(prog="bat-deploy report", description="Summarize a recorded run.")
     parser.add_argument("run", help="run folder or .mcap file")
     parser.add_argument("--out", default=None, help="folder for the PNG plots (default: <run>/report)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--compare", metavar="OTHER", default=None,
+                        help="compare with another run of the same task (e.g. the robot vs --sim mujoco): per "
+                             "segment tracking error and joint-space divergence, switch times, compare.png")
     args = parser.parse_args(argv)
+    if args.compare is not None:
+        return _main_compare(args)
     try:
         summary = report(args.run, args.out, plots=not args.no_plots)
     except BatDeployError as e:
