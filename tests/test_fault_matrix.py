@@ -1,8 +1,10 @@
 """Fault matrix on the real loop in MuJoCo: each fault a user could meet mid-run ends in a damped stop
-(kp 0, kd 8 Nm s/rad) that names the fault, stays latched to the end of the run, and is in the record."""
+(kp 0, kd 8 Nm s/rad) that names the fault, stays latched to the end of the run, and is in the record.
+An injector arms the fault during RUN and may return work to repeat every tick after that."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -62,6 +64,11 @@ def _joint_beyond_limit(rt: Runtime) -> None:
     rt.backend.corrupt = corrupt
 
 
+def _overload(rt: Runtime) -> Callable[[], None]:
+    """From now on every tick takes longer than the 20 ms period (a CPU hog on the robot PC)."""
+    return lambda: time.sleep(0.025)
+
+
 def _shove(rt: Runtime) -> None:
     rt.backend.physics.apply_push((0.0, 2000.0, 0.0), 0.3, body="torso_link")
 
@@ -72,6 +79,7 @@ CASES = {
                                        [{"kind": "stand", "duration_s": 0.5}, {"kind": "dance", "frames": [0, 300]}]),
     "joint reading out of limits": (_joint_beyond_limit, "joint_out_of_limits", [{"kind": "stand", "duration_s": 4}]),
     "shoved over": (_shove, ("fall_detected", "excessive_tilt"), [{"kind": "stand", "duration_s": 6}]),
+    "CPU overload at wall-clock pace": (_overload, "persistent_overruns", [{"kind": "stand", "duration_s": 4}]),
 }
 
 
@@ -79,7 +87,8 @@ CASES = {
 def test_fault_damps_latches_and_is_recorded(bundle, case: str) -> None:
     arm, fault, segments = CASES[case]
     task = parse_task({"name": case, "segments": segments}, "<test>", bundle.control_dt, 6574)
-    be = CorruptingBackend(MujocoBackend(elastic_band=ElasticBand()))
+    realtime = fault == "persistent_overruns"  # deadlines exist only at wall-clock pace
+    be = CorruptingBackend(MujocoBackend(elastic_band=ElasticBand(), realtime=realtime))
     trace = TraceSink(29, 2000)
     armed = {}
     commands = []
@@ -89,9 +98,11 @@ def test_fault_damps_latches_and_is_recorded(bundle, case: str) -> None:
             armed.setdefault("run", rt.tick)
             if "at" not in armed and rt.tick >= armed["run"] + INJECT_AFTER_RUN_TICKS:
                 armed["at"] = rt.tick
-                arm(rt)
+                armed["per_tick"] = arm(rt)
         commands.append((rt.sm.mode, bool(rt.command.enable), float(rt.command.kp.max()),
                          float(rt.command.kd.min()), float(rt.command.kd.max())))
+        if armed.get("per_tick") is not None and rt.sm.mode != DAMP:
+            armed["per_tick"]()
 
     rt = Runtime(be, bundle, task, operators=[ScriptedOperator(on_run=be.release_elastic_band)], sinks=[trace],
                  config=RunConfig(max_s=task.duration_s + 10), on_tick=on_tick)
