@@ -24,6 +24,8 @@ from robot_configs.g1_29dof import JointTable
 
 MIN_RATE_HZ = 200.0
 """Below this lowstate rate the link is reported as a problem (the G1 publishes ~500 Hz)."""
+MODE_MACHINES_29DOF = (5, 6)
+"""``mode_machine`` values of 29-DoF G1 units (protocol facts); anything else is flagged."""
 MAX_TILT_DEG = 30.0
 """A pelvis tilted more than this is flagged: the robot should hang upright or stand before start."""
 
@@ -86,7 +88,12 @@ def _listen(be: object, table: JointTable, subject: str, add: Add, seconds: floa
     add(subject, "CRC", "ok" if bad == 0 else "FAIL", f"{bad} of {received} samples failed their CRC")
     add(subject, "freshness", "ok" if stale == 0 else "warn",
         f"newest sample at most {age_max * 1e3:.1f} ms old when read; {stale} stale read(s)")
-    add(subject, "mode_machine", "ok", f"{be.mode_machine} (echoed in every lowcmd)")  # type: ignore[attr-defined]
+    mm = be.mode_machine  # type: ignore[attr-defined]
+    expected = MODE_MACHINES_29DOF if n == 29 else ()
+    add(subject, "mode_machine", "ok" if not expected or mm in expected else "warn",
+        f"{mm} (echoed in every lowcmd)" if not expected or mm in expected else
+        f"{mm}, but 29-DoF G1 units report {' or '.join(map(str, expected))} (4: a 23-DoF scene, 0: Unitree's "
+        "Python simulator): is this the robot the bundle was made for?")
     advancing = len(ticks) > 1 and ticks[-1] > ticks[0]
     add(subject, "robot tick", "ok" if advancing else "FAIL",
         f"{ticks[0]} -> {ticks[-1]}" if ticks else "no good sample read")
