@@ -146,8 +146,47 @@ def sim_report_screenshots(out: Path) -> dict[str, str]:
     return summary["plots"]
 
 
+COMPARE_TASK = """schema: bat-deploy/task@1
+name: compare-demo
+segments:
+  - {name: stand, kind: stand, duration_s: 2}
+  - {name: walk, kind: walk, duration_s: 4, vx: 0.4}
+  - {name: settle, kind: stand, duration_s: 2}
+  - {name: dance, kind: dance, frames: [0, 400]}
+  - {name: recover, kind: stand, duration_s: 3}
+"""
+
+
+def compare_screenshot(path: Path, domain: int = 61) -> Path:
+    """``report --compare`` of the same task through the robot's code path (``--robot g1 --interface lo``
+    against ``bat-sim``) and in-process MuJoCo."""
+    from bat_deploy.compare import compare_runs, plot_compare
+
+    tmp = Path(tempfile.mkdtemp())
+    task = tmp / "task.yaml"
+    task.write_text(COMPARE_TASK)
+    env = dict(os.environ, PYTHONPATH=str(DOCS.parent))
+    common = ["--task", str(task), "--quiet"]
+    sim = subprocess.Popen([sys.executable, "-m", "sim2sim.dds_sim", "--domain", str(domain), "--elastic-band",
+                            "--remote-script", "start@6,A@9.5", "--duration", "60"], env=env,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--robot", "g1", "--interface", "lo", "--domain",
+                        str(domain), "--runs", str(tmp / "robot"), *common], env=env, check=True,
+                       stdout=subprocess.DEVNULL)
+    finally:
+        sim.terminate()
+        sim.wait()
+    subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--sim", "mujoco", "--runs", str(tmp / "sim"), *common],
+                   env=env, check=True, stdout=subprocess.DEVNULL)
+    out = plot_compare(compare_runs(next((tmp / "robot").iterdir()), next((tmp / "sim").iterdir())), path)
+    shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
 if __name__ == "__main__":
     print(monitor_screenshot(DOCS / "monitor.png"))
     print(sim_monitor_screenshot(DOCS / "monitor_sim.png"))
     print(report_screenshots(DOCS / "report"))
     print(sim_report_screenshots(DOCS / "report_sim"))
+    print(compare_screenshot(DOCS / "report_compare.png"))
