@@ -302,9 +302,9 @@ def test_remote_stick_walks_the_robot_over_dds(tmp_path) -> None:
 
 
 def test_link_check_reports_a_healthy_link_and_publishes_nothing(capsys) -> None:
-    """``bat-deploy check --interface lo`` against bat-sim: the pre-flight rows are all OK (the remote is
-    pressed during the check), and the robot never received a command."""
-    sim = SimThread(27, 4.0, presses=parse_remote_script("A@1.5"))
+    """``bat-deploy check --interface lo`` against bat-sim (robot in its gantry): the pre-flight rows are all
+    OK (the remote is pressed during the check), and the robot never received a command."""
+    sim = SimThread(27, 4.0, presses=parse_remote_script("start@1.5"), elastic_band=True)  # hung in a gantry
     try:
         code = check_main(None, "g1", interface="lo", domain=27, link_s=1.5, port_base=PORT_BASE)
     finally:
@@ -313,7 +313,7 @@ def test_link_check_reports_a_healthy_link_and_publishes_nothing(capsys) -> None
     assert code == 0, out
     for row in ("lowstate rate", "CRC", "mode_machine", "robot tick", "joint readings", "IMU", "wireless remote"):
         assert row in out
-    assert "bundle and link OK" in out
+    assert "bundle and link OK" in out and "0 warning(s)" in out
     assert sim.sim.counters.commands == 0
 
 

@@ -19,6 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from bat_deploy.errors import FaultError
+from bat_deploy.safety import SafetyConfig
 from bat_deploy.state import RobotState
 from robot_configs.g1_29dof import JointTable
 
@@ -99,11 +100,17 @@ def _listen(be: object, table: JointTable, subject: str, add: Add, seconds: floa
         f"{ticks[0]} -> {ticks[-1]}" if ticks else "no good sample read")
     if not reads:
         return
-    outside = [table.names[i] for i in range(n)
-               if q_lo[i] < table.pos_lower[i] - 0.05 or q_hi[i] > table.pos_upper[i] + 0.05]
-    add(subject, "joint readings", "ok" if not outside else "FAIL",
-        "all within the joint table's limits" if not outside else
-        f"outside limits (wrong joint order or a sensor fault?): {', '.join(outside)}")
+    def beyond(margin: float) -> list[str]:
+        return [table.names[i] for i in range(n)
+                if q_lo[i] < table.pos_lower[i] - margin or q_hi[i] > table.pos_upper[i] + margin]
+
+    far, near = beyond(SafetyConfig().joint_limit_margin_rad), beyond(0.05)
+    if far:
+        add(subject, "joint readings", "FAIL", f"beyond the limits the runtime damps at (wrong joint order or a "
+            f"sensor fault?): {', '.join(far)}")
+    else:
+        add(subject, "joint readings", "warn" if near else "ok",
+            f"slightly outside their limits: {', '.join(near)}" if near else "all within the joint table's limits")
     add(subject, "IMU", "ok" if quat_err < 1e-2 and tilt_max <= MAX_TILT_DEG else "warn",
         f"quaternion norm error {quat_err:.1e}; pelvis tilt up to {tilt_max:.0f} deg")
     add(subject, "wireless remote", "ok" if keys_seen or stick_max > 0.1 else "warn",
