@@ -31,8 +31,10 @@ def _run_parser() -> argparse.ArgumentParser:
     where.add_argument("--robot", choices=["g1"], help="run on a Unitree G1 over DDS")
     p.add_argument("--bundle", type=Path, help="deployment bundle folder (default: the holosoma pair)")
     p.add_argument("--task", type=Path, action="append",
-                   help="task YAML (default: the embedded demo task); repeat to offer more tasks for selection "
-                        "(keys 1-9, zenoh cmd/task) - the first one runs unless another is selected before RUN")
+                   help="task YAML, or a built-in: 'demo' (stand, walk, dance phrase; the default in simulation) or "
+                        "'stand' (stand in place, steered by the remote's sticks; the default on the robot); "
+                        "repeat to offer more tasks for selection (keys 1-9, zenoh cmd/task) - the first one runs "
+                        "unless another is selected before RUN")
     p.add_argument("--mode", default="schedule", help="switching decision mode: schedule, fixed_d, fixed_c")
     p.add_argument("--summary", type=Path, help="also write the summary JSON here")
     p.add_argument("--runs", type=Path, default=Path("runs"), help="parent folder of run folders (default: runs)")
@@ -99,8 +101,14 @@ def run_main(args: argparse.Namespace) -> int:
 
     bundle = load_bundle(args.bundle)
     clip = bundle.controllers["pi_c"].clip_frames
-    tasks = [load_task(path, bundle.control_dt, clip) for path in (args.task or [None])]
+    # On the robot nothing walks or dances by itself unless a task says so: the default there is to stand
+    # and be steered by the remote's sticks. The simulation default is the demo.
+    default_task = "stand" if args.robot else "demo"
+    tasks = [load_task(path, bundle.control_dt, clip) for path in (args.task or [default_task])]
     task = tasks[0]
+    if args.robot and not args.task and not args.quiet:
+        print("bat-deploy: task 'stand' (the robot default): stand in place, left stick walks, right stick turns; "
+              "give --task FILE (or --task demo) for a scripted run", file=sys.stderr)
     try:
         mode = make_mode(args.mode)
     except ValueError as exc:

@@ -25,7 +25,11 @@ from bat_deploy.spec import load_yaml
 TASK_SCHEMA = "bat-deploy/task@1"
 SEGMENT_KINDS = ("stand", "walk", "dance")
 DEFAULT_TASK = Path(__file__).with_name("data") / "default_task.yaml"
-"""The embedded default demo task (stand, walk, stand, dance phrase, stand)."""
+"""The embedded default demo task (stand, walk, stand, dance phrase, stand): the default in simulation."""
+ROBOT_TASK = Path(__file__).with_name("data") / "robot_task.yaml"
+"""The default on the real robot: stand in place, steered by the operator (nothing moves by itself)."""
+BUILTIN_TASKS = {"demo": DEFAULT_TASK, "stand": ROBOT_TASK}
+"""Task names ``--task`` accepts besides files."""
 
 
 @dataclass(frozen=True)
@@ -130,8 +134,13 @@ def parse_task(doc: object, src: str | Path, control_dt: float = 0.02, clip_fram
 
 
 def load_task(path: str | Path | None = None, control_dt: float = 0.02, clip_frames: int | None = None) -> Task:
-    """Load a task file (None = the embedded default demo)."""
-    path = DEFAULT_TASK if path is None else Path(path)
+    """Load a task file (None = the embedded default demo; ``demo`` / ``stand`` name the built-in tasks when
+    no such file exists)."""
+    if path is None:
+        path = DEFAULT_TASK
+    elif str(path) in BUILTIN_TASKS and not Path(path).exists():
+        path = BUILTIN_TASKS[str(path)]
+    path = Path(path)
     return parse_task(load_yaml(path), path, control_dt, clip_frames)
 
 

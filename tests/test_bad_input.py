@@ -131,3 +131,15 @@ def test_robot_refuses_bundle_needing_sim_only_state(tmp_path, capsys):
     assert code == 2 and "Traceback" not in err
     assert "controllers.pi_d.spec" in err and "actor_obs.projected_gravity" in err and "simulator-only" in err
     assert not (tmp_path / "runs").exists()
+
+
+def test_builtin_task_names_and_the_robot_default_moves_nothing_by_itself(tmp_path, monkeypatch):
+    from bat_deploy.tasks import load_task
+
+    stand = load_task("stand")
+    assert [s.kind for s in stand.segments] == ["stand"] and all(s.vel == (0.0, 0.0, 0.0) for s in stand.segments)
+    assert load_task("demo").name == "default-demo"
+    (tmp_path / "demo").write_text("schema: bat-deploy/task@1\nname: mine\nsegments:\n"
+                                   "  - {kind: stand, duration_s: 1}\n")
+    monkeypatch.chdir(tmp_path)
+    assert load_task("demo").name == "mine"  # a file of that name wins over the built-in
