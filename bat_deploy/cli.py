@@ -40,7 +40,9 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=Path, default=Path("runs"), help="parent folder of run folders (default: runs)")
     p.add_argument("--no-record", action="store_true", help="do not write the MCAP record")
     p.add_argument("--mjcf", type=Path, help="simulate this MJCF instead (same joint names, e.g. a mesh model)")
-    p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer (needs a display)")
+    p.add_argument("--viewer", action="store_true",
+                   help="open MuJoCo's viewer (needs a display); paced at wall-clock speed unless --fast")
+    p.add_argument("--fast", action="store_true", help="with --viewer: do not pace the simulation")
     p.add_argument("--realtime", action="store_true", help="pace the simulation at wall-clock speed")
     p.add_argument("--max-s", type=float, help="hard limit on the run length (s)")
     p.add_argument("--interface", default=None, help="robot: network interface of the G1 link (e.g. eth0; lo "
@@ -123,7 +125,8 @@ def run_main(args: argparse.Namespace) -> int:
         from sim2sim.mujoco_backend import MujocoBackend
         from sim2sim.physics import ElasticBand
 
-        backend = MujocoBackend(args.mjcf, bundle.robot, control_dt_s=bundle.control_dt, realtime=args.realtime,
+        realtime = args.realtime or (args.viewer and not args.fast)  # a viewer is for watching at real speed
+        backend = MujocoBackend(args.mjcf, bundle.robot, control_dt_s=bundle.control_dt, realtime=realtime,
                                 viewer=args.viewer, elastic_band=ElasticBand())
         operators: list = [ScriptedOperator(on_run=backend.release_elastic_band)]
     else:

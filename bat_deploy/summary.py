@@ -159,7 +159,10 @@ def plot_timeline(rows: np.ndarray, task: Task, path: Path) -> None:
     ax.set_xlabel("time since RUN (s)")
     ax.set_ylabel("joint tracking error (rad)")
     ax.set_title(f"{task.name}: active controller over joint tracking error")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=8, ncol=3, frameon=False)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=8, ncol=3, frameon=False)
+    else:
+        ax.text(0.5, 0.5, "the run never reached RUN", transform=ax.transAxes, ha="center", color="gray")
     ax.set_ylim(bottom=0)
     fig.tight_layout()
     fig.savefig(path)

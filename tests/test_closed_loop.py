@@ -98,3 +98,20 @@ def test_default_task_succeeds_via_cli(tmp_path):
     assert dance["joint_error_rad"] <= 0.115  # reference facts: 0.096 rad, +20%
     assert (tmp_path / "runs").exists() and (
         next((tmp_path / "runs").iterdir()) / "timeline.png").stat().st_size > 10_000
+
+
+def test_viewer_without_a_display_runs_headless_at_wall_clock_pace(tmp_path, monkeypatch, capsys):
+    import json
+    import time
+
+    from bat_deploy.cli import main
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    t0 = time.monotonic()
+    code = main(["--sim", "mujoco", "--viewer", "--max-s", "2", "--no-record", "--quiet", "--no-keyboard",
+                 "--runs", str(tmp_path), "--summary", str(tmp_path / "s.json")])
+    assert code == 1  # cut at 2 s: the task did not finish
+    assert "--viewer skipped: no display" in capsys.readouterr().err
+    assert json.loads((tmp_path / "s.json").read_text())["backend"] == "mujoco (realtime)"
+    assert time.monotonic() - t0 > 1.8  # paced, not lockstep-fast
