@@ -43,6 +43,9 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--viewer", action="store_true",
                    help="open MuJoCo's viewer (needs a display); paced at wall-clock speed unless --fast")
     p.add_argument("--fast", action="store_true", help="with --viewer: do not pace the simulation")
+    p.add_argument("--manual-start", action="store_true",
+                   help="simulation: wait for an operator's start and run (keys s/a, zenoh with --commands) "
+                        "instead of starting from the command line - to rehearse the robot procedure")
     p.add_argument("--realtime", action="store_true", help="pace the simulation at wall-clock speed")
     p.add_argument("--max-s", type=float, help="hard limit on the run length (s)")
     p.add_argument("--interface", default=None, help="robot: network interface of the G1 link (e.g. eth0; lo "
@@ -121,14 +124,15 @@ def run_main(args: argparse.Namespace) -> int:
                               endpoint=args.zenoh_endpoint, tick_decimation=args.tick_decimation,
                               keyboard=not args.no_keyboard)
     if args.sim:
-        from bat_deploy.runtime import ScriptedOperator
+        from bat_deploy.runtime import GantryRelease, ScriptedOperator
         from sim2sim.mujoco_backend import MujocoBackend
         from sim2sim.physics import ElasticBand
 
         realtime = args.realtime or (args.viewer and not args.fast)  # a viewer is for watching at real speed
         backend = MujocoBackend(args.mjcf, bundle.robot, control_dt_s=bundle.control_dt, realtime=realtime,
                                 viewer=args.viewer, elastic_band=ElasticBand())
-        operators: list = [ScriptedOperator(on_run=backend.release_elastic_band)]
+        operators: list = [GantryRelease(backend.release_elastic_band) if args.manual_start
+                           else ScriptedOperator(on_run=backend.release_elastic_band)]
     else:
         from bat_deploy.bundle import require_robot_sensors
         from bat_deploy.robot_session import robot_backend_and_operators

@@ -84,6 +84,21 @@ class ScriptedOperator:
 
 
 @dataclass
+class GantryRelease:
+    """For simulation driven by a human operator (``--manual-start``): presses nothing, and lets the robot out
+    of its start-up gantry (``release``) the first time the loop is in RUN, as an operator lowers a real G1
+    when the policy takes over."""
+
+    release: Callable[[], None]
+    _done: bool = False
+
+    def poll(self, state: RobotState, mode: int, t: float, req: OperatorRequest) -> None:
+        if mode == RUN and not self._done:
+            self._done = True
+            self.release()
+
+
+@dataclass
 class RunConfig:
     """Knobs of one run.
 
@@ -444,4 +459,4 @@ class Runtime:
         _ = (desired, active)
 
 
-__all__ = ["FAULT_CODE", "RunConfig", "Runtime", "ScriptedOperator"]
+__all__ = ["FAULT_CODE", "GantryRelease", "RunConfig", "Runtime", "ScriptedOperator"]

@@ -110,3 +110,24 @@ def test_commands_refused_unless_enabled_but_estop_always_honoured(tmp_path: Pat
     assert not np.any(run.ticks["cmd_vel"][:, 0])  # the refused velocity never reached the loop
     refused = {e["name"] for e in run.events if e.get("kind") == "command" and not e["accepted"]}
     assert refused == {"stop", "cmd_vel"}
+
+
+def test_manual_start_waits_for_the_operator(tmp_path: Path) -> None:
+    """``--manual-start``: the simulation rehearses the robot procedure: nothing moves until start, no
+    policy until run, both sent over zenoh here."""
+    a = _task(tmp_path / "a.yaml", "rehearsal", ["{name: stand, kind: stand, duration_s: 30}"])
+    with _runtime_and_client(tmp_path, "--commands", "--manual-start", "--realtime", "--task", str(a)) as (
+            proc, client):
+        time.sleep(1.5)
+        assert client.model.snapshot().mode == "PASSIVE"  # the command line did not start it
+        assert client.send_command("start")
+        assert _wait(lambda: client.model.snapshot().mode == "HOLD", 10.0)
+        time.sleep(1.0)
+        assert client.model.snapshot().mode == "HOLD"  # no policy without run
+        assert client.send_command("run")
+        assert _wait(lambda: client.model.snapshot().mode == "RUN", 5.0)
+        time.sleep(1.0)
+        assert client.send_command("estop")
+        proc.communicate(timeout=30.0)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["stop_reason"] == "DAMP: operator_estop: from zenoh"
