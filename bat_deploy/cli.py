@@ -6,6 +6,7 @@
     bat-deploy check [BUNDLE] [--robot g1] [--interface IF [--domain N]]
     bat-deploy report RUN
     bat-deploy bench [--json PATH]
+    bat-deploy send COMMAND [VALUE ...]   (one operator command over zenoh, e.g. estop, start, cmd_vel 0.3 0 0)
 
 Bad input (bundle, task, MJCF) is reported as one paragraph naming the file, field and expected value,
 with exit code 2 and nothing moved.
@@ -20,12 +21,12 @@ from pathlib import Path
 
 from bat_deploy.errors import BatDeployError
 
-SUBCOMMANDS = ("check", "report", "bench")
+SUBCOMMANDS = ("check", "report", "bench", "send")
 
 
 def _run_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="bat-deploy", description=__doc__.split("\n\n")[0],
-                                epilog="Sub-commands: check, report, bench (bat-deploy SUBCOMMAND --help).")
+                                epilog="Sub-commands: check, report, bench, send (bat-deploy SUBCOMMAND --help).")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--sim", choices=["mujoco"], help="run against the in-process MuJoCo simulator")
     where.add_argument("--robot", choices=["g1"], help="run on a Unitree G1 over DDS")
@@ -177,6 +178,10 @@ def _subcommand(name: str, argv: list[str]) -> int:
         from bat_deploy.bench import main_bench
 
         return main_bench(argv)
+    if name == "send":
+        from bat_deploy.send import main_send
+
+        return main_send(argv)
     p = argparse.ArgumentParser(prog="bat-deploy check", description="Validate a bundle without moving anything.")
     p.add_argument("bundle", nargs="?", type=Path, help="bundle folder (default: the holosoma pair)")
     p.add_argument("--robot", choices=["g1"], help="also require everything to be available on the real robot")

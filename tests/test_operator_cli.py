@@ -27,8 +27,8 @@ def _task(path: Path, name: str, segments: list[str]) -> Path:
 
 
 @contextmanager
-def _runtime_and_client(tmp_path: Path, *extra: str) -> Iterator[tuple[subprocess.Popen, TelemetryClient]]:
-    """``bat-deploy --sim mujoco`` on a private loopback endpoint, and a connected monitor client."""
+def _runtime_and_client(tmp_path: Path, *extra: str) -> Iterator[tuple[subprocess.Popen, TelemetryClient, str]]:
+    """``bat-deploy --sim mujoco`` on a private loopback endpoint, a connected monitor client, the endpoint."""
     ep = free_loopback_endpoint()
     client = TelemetryClient(endpoint=ep, retry_s=0.05).start()
     cmd = [sys.executable, "-m", "bat_deploy.cli", "--sim", "mujoco", "--zenoh-endpoint", ep, "--quiet",
@@ -36,11 +36,16 @@ def _runtime_and_client(tmp_path: Path, *extra: str) -> Iterator[tuple[subproces
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert client.wait_connected(30.0), client.last_error
-        yield proc, client
+        yield proc, client, ep
     finally:
         if proc.poll() is None:
             proc.kill()
         client.close()
+
+
+def _send(ep: str, *command: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "bat_deploy.cli", "send", *command, "--endpoint", ep],
+                          capture_output=True, text=True, timeout=60)
 
 
 def _wait(pred, timeout_s: float) -> bool:
@@ -56,7 +61,7 @@ def test_network_velocity_task_selection_and_estop(tmp_path: Path) -> None:
     a = _task(tmp_path / "a.yaml", "task-a", ["{name: stand, kind: stand, duration_s: 20}"])
     b = _task(tmp_path / "b.yaml", "task-b", ["{name: idle, kind: stand, duration_s: 20}"])
     with _runtime_and_client(tmp_path, "--commands", "--realtime", "--task", str(a), "--task", str(b)) as (
-            proc, client):
+            proc, client, _ep):
         assert client.send_command("task", "task-b")  # before RUN: accepted, nothing moves because of it
         assert _wait(lambda: client.model.snapshot().mode == "RUN", 20.0)
         assert client.send_command("task", "task-a")  # during RUN: refused
@@ -92,7 +97,10 @@ def test_network_velocity_task_selection_and_estop(tmp_path: Path) -> None:
 
 def test_commands_refused_unless_enabled_but_estop_always_honoured(tmp_path: Path) -> None:
     a = _task(tmp_path / "a.yaml", "short", ["{name: stand, kind: stand, duration_s: 30}"])
-    with _runtime_and_client(tmp_path, "--telemetry", "--realtime", "--task", str(a)) as (proc, client):
+    with _runtime_and_client(tmp_path, "--telemetry", "--realtime", "--task", str(a)) as (proc, client, ep):
+        assert _wait(lambda: client.model.snapshot().mode == "RUN", 20.0)
+        sent = _send(ep, "stop")  # the command-line sender reports the refusal and exits 1
+        assert sent.returncode == 1 and "refused: operator commands are not enabled" in sent.stdout
         assert _wait(lambda: client.model.snapshot().mode == "RUN", 20.0)
         for name, value in (("stop", None), ("cmd_vel", [0.5, 0.0, 0.0])):
             assert client.send_command(name, value)
@@ -117,10 +125,11 @@ def test_manual_start_waits_for_the_operator(tmp_path: Path) -> None:
     policy until run, both sent over zenoh here."""
     a = _task(tmp_path / "a.yaml", "rehearsal", ["{name: stand, kind: stand, duration_s: 30}"])
     with _runtime_and_client(tmp_path, "--commands", "--manual-start", "--realtime", "--task", str(a)) as (
-            proc, client):
+            proc, client, ep):
         time.sleep(1.5)
         assert client.model.snapshot().mode == "PASSIVE"  # the command line did not start it
-        assert client.send_command("start")
+        sent = _send(ep, "start")  # from a second terminal: bat-deploy send start
+        assert sent.returncode == 0 and "start: accepted" in sent.stdout, sent.stdout + sent.stderr
         assert _wait(lambda: client.model.snapshot().mode == "HOLD", 10.0)
         time.sleep(1.0)
         assert client.model.snapshot().mode == "HOLD"  # no policy without run
