@@ -112,6 +112,8 @@ def run_main(args: argparse.Namespace) -> int:
     default_task = "stand" if args.robot else "demo"
     tasks = [load_task(path, bundle.control_dt, clip) for path in (args.task or [default_task])]
     task = tasks[0]
+    # selectable by the task's own name and by what the operator typed after --task (e.g. "demo", a path)
+    selectable = {t.name: t for t in tasks} | {str(arg): t for arg, t in zip(args.task or [], tasks, strict=False)}
     if args.robot and not args.task and not args.quiet:
         print("bat-deploy: task 'stand' (the robot default): stand in place, left stick walks, right stick turns; "
               "give --task FILE (or --task demo) for a scripted run", file=sys.stderr)
@@ -146,7 +148,7 @@ def run_main(args: argparse.Namespace) -> int:
             print(f"bat-deploy: operators: {stack.describe()}", file=sys.stderr)
         summary = run_session(backend, bundle, task, [*operators, stack], opts, mode=mode, extra_sinks=stack.sinks,
                               config=RunConfig(parallel_inference=args.parallel_inference),
-                              mjcf_path=str(args.mjcf) if args.mjcf else None, tasks={t.name: t for t in tasks})
+                              mjcf_path=str(args.mjcf) if args.mjcf else None, tasks=selectable)
     finally:
         stack.close()
     _print_summary(summary)
