@@ -18,6 +18,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from bat_deploy.errors import BatDeployError
 
@@ -96,6 +97,21 @@ def _print_summary(summary: dict) -> None:
     console.print(f"run folder: {summary['run_dir']}")
 
 
+def _sim_backend_and_operators(args: argparse.Namespace, bundle: Any) -> tuple[Any, list[Any]]:
+    """In-process MuJoCo with its start-up gantry, and who starts it: the command line (scripted start and
+    run), or with ``--manual-start`` an operator (the gantry then lets go at RUN)."""
+    from bat_deploy.runtime import GantryRelease, ScriptedOperator
+    from sim2sim.mujoco_backend import MujocoBackend
+    from sim2sim.physics import ElasticBand
+
+    realtime = args.realtime or (args.viewer and not args.fast)  # a viewer is for watching at real speed
+    backend = MujocoBackend(args.mjcf, bundle.robot, control_dt_s=bundle.control_dt, realtime=realtime,
+                            viewer=args.viewer, elastic_band=ElasticBand())
+    operator = (GantryRelease(backend.release_elastic_band) if args.manual_start
+                else ScriptedOperator(on_run=backend.release_elastic_band))
+    return backend, [operator]
+
+
 def run_main(args: argparse.Namespace) -> int:
     """``bat-deploy --sim mujoco`` / ``--robot g1``."""
     from bat_deploy.bundle import load_bundle
@@ -127,15 +143,7 @@ def run_main(args: argparse.Namespace) -> int:
                               endpoint=args.zenoh_endpoint, tick_decimation=args.tick_decimation,
                               keyboard=not args.no_keyboard)
     if args.sim:
-        from bat_deploy.runtime import GantryRelease, ScriptedOperator
-        from sim2sim.mujoco_backend import MujocoBackend
-        from sim2sim.physics import ElasticBand
-
-        realtime = args.realtime or (args.viewer and not args.fast)  # a viewer is for watching at real speed
-        backend = MujocoBackend(args.mjcf, bundle.robot, control_dt_s=bundle.control_dt, realtime=realtime,
-                                viewer=args.viewer, elastic_band=ElasticBand())
-        operators: list = [GantryRelease(backend.release_elastic_band) if args.manual_start
-                           else ScriptedOperator(on_run=backend.release_elastic_band)]
+        backend, operators = _sim_backend_and_operators(args, bundle)
     else:
         from bat_deploy.bundle import require_robot_sensors
         from bat_deploy.robot_session import robot_backend_and_operators
