@@ -29,7 +29,7 @@ def test_bat_eval_writes_the_paper_tables_as_json_and_plots(tmp_path: Path, caps
     suite.write_text(yaml.safe_dump(TINY))
     out = tmp_path / "r.json"
     rc = main(["--suite", str(suite), "--modes", "fixed_d,schedule", "--json", str(out), "--workers", "1",
-               "--plots", str(tmp_path / "plots")])
+               "--plots", str(tmp_path / "plots"), "--markdown", str(tmp_path / "tables.md")])
     assert rc == 0
     doc = json.loads(out.read_text())
     for mode in ("fixed_d", "schedule"):
@@ -43,6 +43,8 @@ def test_bat_eval_writes_the_paper_tables_as_json_and_plots(tmp_path: Path, caps
     assert (tmp_path / "plots" / "tiny_timelines.png").stat().st_size > 1000
     text = capsys.readouterr().out
     assert "Succ." in text and "Jerkiness" in text
+    md = (tmp_path / "tables.md").read_text()
+    assert "| Method | Switch | Reward | Succ. |" in md and "| Schedule |" in md
 
 
 def test_bad_mode_and_bad_suite_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -28,7 +28,14 @@ from sim2sim.eval.jobs import default_workers, make_jobs, run_local, run_ray
 from sim2sim.eval.metrics import aggregate
 from sim2sim.eval.modes import MODE_NAMES
 from sim2sim.eval.oracle import OracleConfig, write_dop_index
-from sim2sim.eval.report import plot_success, plot_timelines, switching_table, tracking_table, write_json
+from sim2sim.eval.report import (
+    markdown_tables,
+    plot_success,
+    plot_timelines,
+    switching_table,
+    tracking_table,
+    write_json,
+)
 from sim2sim.eval.suite import SUITES_DIR, dump_suite, generate_suites, load_suite
 
 
@@ -40,6 +47,7 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"comma-separated decision modes: {', '.join(MODE_NAMES)}")
     p.add_argument("--json", type=Path, help="write results JSON here")
     p.add_argument("--plots", type=Path, help="write PNG plots into this folder")
+    p.add_argument("--markdown", type=Path, help="write both tables as Markdown here (as in docs/eval.md)")
     p.add_argument("--limit", type=int, help="only the first N sequences")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--engine", choices=("pool", "ray"), default="pool", help="local process pool or Ray")
@@ -113,6 +121,10 @@ def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
     if args.json is not None:
         write_json(args.json, doc)
         con.print(f"results: {args.json}")
+    if args.markdown is not None:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(markdown_tables(agg) + "\n")
+        con.print(f"tables: {args.markdown}")
     if args.plots is not None:
         args.plots.mkdir(parents=True, exist_ok=True)
         plot_success(agg, args.plots / f"{suite.name}_success.png")
