@@ -77,6 +77,7 @@ def robot():
 
 def backend(**kw) -> G1DdsBackend:
     kw.setdefault("connect_timeout_s", 3.0)
+    kw.setdefault("builtin_check_s", None)  # the fake robot runs no motion_switcher service
     return G1DdsBackend("lo", DOMAIN, G1_29DOF, port_base=PORT_BASE, log=lambda msg: None, **kw)
 
 

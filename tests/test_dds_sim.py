@@ -20,7 +20,7 @@ from bat_deploy.dds.g1_backend import G1DdsBackend
 from bat_deploy.dds.remote import Key, RemoteOperator
 from bat_deploy.dds.transport import RawReader, RawWriter, close_participant, open_participant
 from bat_deploy.dds.unitree_hg import TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_
-from bat_deploy.errors import ConfigError
+from bat_deploy.errors import ConfigError, FaultError
 from bat_deploy.recording.reader import read_run
 from bat_deploy.state import RobotCommand, RobotState
 from robot_configs import G1_29DOF
@@ -322,3 +322,18 @@ def test_link_check_without_a_robot_names_the_problem(capsys) -> None:
     out = capsys.readouterr().out
     assert code == 1
     assert "no valid rt/lowstate" in out and "domain 28" in out
+
+
+def test_refuses_to_start_while_the_builtin_controller_owns_the_motors(capsys) -> None:
+    """Without --release-sport-mode, an active built-in controller is a clear refusal (nothing published),
+    and the link check says so."""
+    sim = SimThread(29, 4.0, sport_mode=True)
+    try:
+        be = G1DdsBackend("lo", 29, G1_29DOF, port_base=PORT_BASE, log=lambda msg: None)
+        with pytest.raises(FaultError, match=r"built-in controller 'ai' is active.*--release-sport-mode"):
+            be.connect()
+        code = check_main(None, "g1", interface="lo", domain=29, link_s=0.5, port_base=PORT_BASE)
+    finally:
+        sim.join()
+    assert code == 1 and "'ai' controller is active" in capsys.readouterr().out
+    assert sim.sim.counters.commands == 0

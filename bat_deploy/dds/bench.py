@@ -177,7 +177,7 @@ class _LoopbackRobot:
 def _connected_backend(robot: _LoopbackRobot, domain: int, port_base: int, **kw: Any) -> G1DdsBackend:
     feeder = robot.feed_until_connected()
     be = G1DdsBackend("lo", domain, G1_29DOF, port_base=port_base, max_age_s=1.0, log=lambda msg: None,
-                      **kw)
+                      builtin_check_s=None, **kw)  # the loopback robot runs no motion_switcher service
     try:
         be.connect()
     finally:

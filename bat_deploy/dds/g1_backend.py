@@ -107,6 +107,10 @@ class G1DdsBackend:
             command at this rate.
         release_sport_mode: Before anything else, release Unitree's built-in controller via the
             motion_switcher RPC (CheckMode / ReleaseMode), reporting what it did on ``log``.
+        builtin_check_s: Without ``release_sport_mode``: ask motion_switcher (CheckMode, waiting this
+            long) whether Unitree's built-in controller is active, and refuse to start if it is (it owns
+            the motors; low-level commands would fight it). None = do not ask. A robot whose service does
+            not answer is reported on ``log`` and not refused.
         port_base: CycloneDDS port base (tests isolate runs with it).
         log: Where operator messages go (default: stderr).
 
@@ -121,7 +125,8 @@ class G1DdsBackend:
                  max_age_s: float = 0.1, bad_crc_limit: int = 10, connect_timeout_s: float = 5.0,
                  other_writer_window_s: float = 0.3, damp_kd: float | None = None,
                  republish_hz: float | None = None, release_sport_mode: bool = False,
-                 port_base: int = DEFAULT_PORT_BASE, log: Callable[[str], None] | None = None) -> None:
+                 builtin_check_s: float | None = 1.0, port_base: int = DEFAULT_PORT_BASE,
+                 log: Callable[[str], None] | None = None) -> None:
         self.interface = check_interface(interface)
         self.domain = int(domain)
         self.table = joint_table
@@ -133,6 +138,7 @@ class G1DdsBackend:
         self.damp_kd = float(joint_table.damp_kd if damp_kd is None else damp_kd)
         self.republish_hz = republish_hz
         self.release_sport_mode = release_sport_mode
+        self.builtin_check_s = builtin_check_s
         self.port_base = port_base
         self.name = f"g1-dds ({interface}, domain {domain})"
         self.clock = WallClock()
@@ -193,6 +199,14 @@ class G1DdsBackend:
                              f"({others} writer(s), {samples} recent sample(s)); refusing to start. Stop "
                              "the other controller first (if it just crashed, its DDS lease expires within "
                              "~10 s).")
+        if self.builtin_check_s is not None and not self.release_sport_mode:
+            name = self.builtin_controller(self.builtin_check_s)
+            if name:
+                raise FaultError(f"Unitree's built-in controller '{name}' is active and owns the motors; "
+                                 "refusing to start (low-level commands would fight it). Release it with "
+                                 "--release-sport-mode (the robot goes limp: hoist it or lay it down first).")
+            if name is None:
+                self._log("motion_switcher did not answer: could not check for Unitree's built-in controller")
         raw = inbox.latest[0]  # type: ignore[index]
         self._decoder.load(raw)
         self.mode_machine = self._decoder.mode_machine
@@ -285,6 +299,18 @@ class G1DdsBackend:
         self.writes += 1
 
     # ------------------------------------------------------------------ diagnostics
+    def builtin_controller(self, timeout_s: float = 1.0) -> str | None:
+        """Name of Unitree's active built-in controller ("" = none), or None when motion_switcher did not
+        answer within ``timeout_s`` (after ``connect``; start-up code, never per tick)."""
+        from bat_deploy.dds.motion_switcher import MotionSwitcherClient
+
+        if self._participant is None:
+            raise RuntimeError("G1DdsBackend: call connect() first")
+        try:
+            return MotionSwitcherClient(self._participant, timeout_s).check_mode().name
+        except FaultError:
+            return None
+
     def wait_for_state(self, timeout_s: float) -> bool:
         """Block until a good lowstate newer than the one the last ``read`` returned has arrived; False on
         timeout (benchmarks and tools: the control loop never waits)."""

@@ -5,7 +5,8 @@ first good lowstate, ``mode_machine`` latched, nobody else publishing ``rt/lowcm
 ``seconds`` and reports what a user needs before pressing start. It never publishes a command (the
 backend is never activated).
 
-Reported: lowstate rate (Hz; the G1 sends ~500 Hz) and CRC failures, the freshest sample's age, the
+Reported: whether Unitree's built-in controller is active (motion_switcher CheckMode), lowstate rate
+(Hz; the G1 sends ~500 Hz) and CRC failures, the freshest sample's age, the
 robot's ``mode_machine``, whether its tick advances, joint readings against the joint table's limits, IMU
 quaternion norm and pelvis tilt, the wireless remote (keys or sticks seen).
 """
@@ -43,13 +44,22 @@ def check_link(interface: str, domain: int, table: JointTable, add: Add, seconds
     subject = f"link {interface} domain {domain}"
     log: list[str] = []
     be = G1DdsBackend(interface, domain, table, connect_timeout_s=connect_timeout_s, log=log.append,
-                      port_base=DEFAULT_PORT_BASE if port_base is None else port_base)
+                      builtin_check_s=None, port_base=DEFAULT_PORT_BASE if port_base is None else port_base)
     try:
         be.connect()
     except FaultError as exc:
         add(subject, "lowstate", "FAIL", str(exc))
         return
     try:
+        name = be.builtin_controller(1.0)
+        if name is None:
+            add(subject, "built-in controller", "warn", "motion_switcher did not answer: could not check whether "
+                "Unitree's built-in controller is active")
+        elif name:
+            add(subject, "built-in controller", "FAIL", f"Unitree's '{name}' controller is active and owns the "
+                "motors: bat-deploy will refuse to start; use --release-sport-mode (robot hoisted)")
+        else:
+            add(subject, "built-in controller", "ok", "none active (low-level control is free)")
         _listen(be, table, subject, add, seconds)
     finally:
         be.close()  # never activated: nothing was published
