@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,9 @@ from bat_deploy.errors import FaultError
 from bat_deploy.safety import SafetyConfig
 from bat_deploy.state import RobotState
 from robot_configs.g1_29dof import JointTable
+
+if TYPE_CHECKING:
+    from bat_deploy.dds.g1_backend import G1DdsBackend
 
 MIN_RATE_HZ = 200.0
 """Below this lowstate rate the link is reported as a problem (the G1 publishes ~500 Hz)."""
@@ -65,18 +69,18 @@ def check_link(interface: str, domain: int, table: JointTable, add: Add, seconds
         be.close()  # never activated: nothing was published
 
 
-def _listen(be: object, table: JointTable, subject: str, add: Add, seconds: float) -> None:
+def _listen(be: G1DdsBackend, table: JointTable, subject: str, add: Add, seconds: float) -> None:
     n = table.num_joints
     st = RobotState(n)
-    received0, bad0 = be.samples_received, be.bad_crc_total  # type: ignore[attr-defined]
+    received0, bad0 = be.samples_received, be.bad_crc_total
     t0 = time.perf_counter()
     reads = stale = 0
     ticks: list[int] = []
     q_lo, q_hi = np.full(n, np.inf), np.full(n, -np.inf)
     tilt_max, quat_err, keys_seen, stick_max, age_max = 0.0, 0.0, 0, 0.0, 0.0
     while time.perf_counter() - t0 < seconds:
-        be.wait_for_state(0.05)  # type: ignore[attr-defined]
-        if not be.read(st):  # type: ignore[attr-defined]
+        be.wait_for_state(0.05)
+        if not be.read(st):
             stale += 1
             continue
         reads += 1
@@ -89,17 +93,17 @@ def _listen(be: object, table: JointTable, subject: str, add: Add, seconds: floa
         tilt_max = max(tilt_max, math.degrees(math.acos(up_z)))
         keys_seen |= int(st.remote.keys)
         stick_max = max(stick_max, float(np.max(np.abs(st.remote.sticks))))
-        age_max = max(age_max, be.clock.now() - st.stamp_s)  # type: ignore[attr-defined]
+        age_max = max(age_max, be.clock.now() - st.stamp_s)
     span = time.perf_counter() - t0
-    received = be.samples_received - received0  # type: ignore[attr-defined]
-    bad = be.bad_crc_total - bad0  # type: ignore[attr-defined]
+    received = be.samples_received - received0
+    bad = be.bad_crc_total - bad0
     rate = received / span
     add(subject, "lowstate rate", "ok" if rate >= MIN_RATE_HZ else "FAIL",
         f"{rate:.0f} Hz over {span:.1f} s ({received} samples; the G1 sends ~500 Hz)")
     add(subject, "CRC", "ok" if bad == 0 else "FAIL", f"{bad} of {received} samples failed their CRC")
     add(subject, "freshness", "ok" if stale == 0 else "warn",
         f"newest sample at most {age_max * 1e3:.1f} ms old when read; {stale} stale read(s)")
-    mm = be.mode_machine  # type: ignore[attr-defined]
+    mm = be.mode_machine
     expected = MODE_MACHINES_29DOF if n == 29 else ()
     add(subject, "mode_machine", "ok" if not expected or mm in expected else "warn",
         f"{mm} (echoed in every lowcmd)" if not expected or mm in expected else
