@@ -37,6 +37,7 @@ FAULTS: dict[int, str] = {
     9: "backend_fault",
     10: "fall_detected",
     11: "inference_error",
+    12: "joint_speed_excessive",
 }
 """Fault codes as recorded in ``TickRecord['fault']``."""
 FAULT_CODE = {v: k for k, v in FAULTS.items()}
@@ -53,6 +54,10 @@ class SafetyConfig:
         max_stale_ticks: Consecutive ticks without fresh state before DAMP.
         max_overrun_streak: Consecutive missed deadlines before DAMP.
         damp_kd: Damping gain in DAMP (Nm s/rad).
+        joint_speed_factor: A joint faster than this multiple of its velocity limit ...
+        joint_speed_ticks: ... for this many ticks in a row trips DAMP (violent shaking, a sensor fault).
+            Generous on purpose: the default dance peaks at ~0.55 of the limits in simulation, and an
+            eager speed trip is itself a known cause of surprise stops (GR00T-WBC#134).
     """
 
     ramp_s: float = 2.0
@@ -61,6 +66,8 @@ class SafetyConfig:
     max_stale_ticks: int = 5
     max_overrun_streak: int = 10
     damp_kd: float = 8.0
+    joint_speed_factor: float = 1.5
+    joint_speed_ticks: int = 3
 
 
 @dataclass
@@ -133,6 +140,10 @@ class StateMachine:
         self._lo = self.joints.pos_lower - self.cfg.joint_limit_margin_rad
         self._hi = self.joints.pos_upper + self.cfg.joint_limit_margin_rad
         self._below = np.zeros(self.joints.num_joints, dtype=bool)
+        self._speed_max = self.joints.vel_limit * self.cfg.joint_speed_factor
+        self._abs_dq = np.zeros(self.joints.num_joints)
+        self._fast = np.zeros(self.joints.num_joints, dtype=bool)
+        self._fast_streak = 0
         self._above = np.zeros(self.joints.num_joints, dtype=bool)
 
     @property
@@ -201,6 +212,14 @@ class StateMachine:
         if below.any() or above.any():
             bad = int(np.argmax(below | above))
             self.trip("joint_out_of_limits", t, f"{self.joints.names[bad]} at {q[bad]:.2f} rad")
+            return
+        np.abs(state.dq, out=self._abs_dq)
+        np.greater(self._abs_dq, self._speed_max, out=self._fast)
+        self._fast_streak = self._fast_streak + 1 if self._fast.any() else 0
+        if self._fast_streak >= self.cfg.joint_speed_ticks:
+            bad = int(np.argmax(self._fast))
+            self.trip("joint_speed_excessive", t, f"{self.joints.names[bad]} at {state.dq[bad]:.1f} rad/s for "
+                      f"{self._fast_streak} ticks (limit {self.joints.vel_limit[bad]:.0f} rad/s)")
 
     def note_overrun(self, overrun: bool, t: float) -> None:
         """Count consecutive missed deadlines; a persistent streak trips DAMP."""

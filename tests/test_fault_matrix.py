@@ -64,6 +64,12 @@ def _joint_beyond_limit(rt: Runtime) -> None:
     rt.backend.corrupt = corrupt
 
 
+def _shaking(rt: Runtime) -> None:
+    def corrupt(state) -> None:
+        state.dq[3] = 45.0  # left knee reading far beyond its 20 rad/s limit, tick after tick
+    rt.backend.corrupt = corrupt
+
+
 def _overload(rt: Runtime) -> Callable[[], None]:
     """From now on every tick takes longer than the 20 ms period (a CPU hog on the robot PC)."""
     return lambda: time.sleep(0.025)
@@ -78,6 +84,7 @@ CASES = {
     "poisoned tracker while dancing": (_poison(1), "non_finite_action",
                                        [{"kind": "stand", "duration_s": 0.5}, {"kind": "dance", "frames": [0, 300]}]),
     "joint reading out of limits": (_joint_beyond_limit, "joint_out_of_limits", [{"kind": "stand", "duration_s": 4}]),
+    "joint speed far beyond its limit": (_shaking, "joint_speed_excessive", [{"kind": "stand", "duration_s": 4}]),
     "shoved over": (_shove, ("fall_detected", "excessive_tilt"), [{"kind": "stand", "duration_s": 6}]),
     "CPU overload at wall-clock pace": (_overload, "persistent_overruns", [{"kind": "stand", "duration_s": 4}]),
 }

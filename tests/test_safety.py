@@ -132,3 +132,18 @@ def test_any_non_finite_reading_is_caught(field, bad):
     assert st.is_finite()
     getattr(st, field)[-1] = bad
     assert not st.is_finite()
+
+
+def test_joint_speed_trips_only_when_sustained():
+    sm = StateMachine(G1_29DOF, control_dt=0.02)
+    st = RobotState(29)
+    st.q[:] = G1_29DOF.default_pose
+    st.imu_quat_wxyz[:] = (1.0, 0.0, 0.0, 0.0)
+    sm.handle(OperatorRequest(start=True), st, 0.0)
+    limit = G1_29DOF.vel_limit[3]
+    for k, dq in enumerate([1.6 * limit, 1.6 * limit, 0.5 * limit, 1.6 * limit, 1.6 * limit]):
+        st.dq[3] = dq
+        sm.check_state(True, st, 0.02 * k)
+    assert sm.mode == RAMP  # spikes of 1-2 ticks (an impact) are not a fault
+    sm.check_state(True, st, 0.2)
+    assert sm.mode == DAMP and sm.reason.startswith("joint_speed_excessive: left_knee_joint")
