@@ -26,7 +26,7 @@ SUBCOMMANDS = ("check", "report", "bench", "send")
 
 
 def _run_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="bat-deploy", description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog="bat-deploy", description=__doc__.split("\n\n")[0].replace("``", ""),
                                 epilog="Sub-commands: check, report, bench, send (bat-deploy SUBCOMMAND --help).")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--sim", choices=["mujoco"], help="run against the in-process MuJoCo simulator")
