@@ -45,6 +45,11 @@ def _num(value: float, fmt: str = "{:.3f}") -> str:
     return fmt.format(value) if math.isfinite(value) else "-"
 
 
+def _opt(value: object, fmt: str = "{:.2f}") -> str:
+    """A number from a JSON event, or "-" when it is missing, null or not finite."""
+    return _num(float(value), fmt) if isinstance(value, int | float) else "-"
+
+
 def _grid(*columns: tuple[str, str], pad: int = 1) -> Table:
     """A borderless grid with one (justify, style) per column."""
     t = Table.grid(padding=(0, pad))
@@ -85,6 +90,13 @@ def _switch_panel(s: MonitorSnapshot) -> Panel:
     if d:
         t.add_row("decision", Text(f"{d.get('choice', '?')} via {d.get('source', '?')}"
                                    + ("  (gated)" if d.get("gated") else "")), f"t {d.get('t', 0):.1f}")
+        g = d.get("gate")
+        if isinstance(g, dict):  # the stability gate's inputs: why a hand-back waits
+            state = Text("open", style="green") if g.get("open") else Text("closed", style="yellow")
+            state.append(f"  feet dz {_opt(g.get('feet_dz_m'))} m  pelvis {_opt(g.get('pelvis_speed'))} m/s  "
+                         f"joints {_opt(g.get('joint_speed_rms'))} rad/s", style="")
+            waited = d.get("waited_s") or 0.0
+            t.add_row("gate", state, f"waited {waited:.1f} s" if d.get("gated") else "")
     else:
         t.add_row("decision", Text("none yet", style="grey50"), "")
     return Panel(t, title="switcher", border_style="magenta")

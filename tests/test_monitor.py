@@ -62,6 +62,13 @@ def test_view_shows_state_switcher_latency_and_link() -> None:
         assert expected in text, expected
     m.set_link(alive=False)
     assert "RUNTIME GONE" in _text(render(m.snapshot(), "g1", "x"))
+    # a gated hand-back shows the gate's inputs and how long it has waited (the runtime's decision events)
+    m.add_event({"t": 0.2, "kind": "decision", "omega": None, "signals": [None] * 3, "source": "schedule",
+                 "choice": "pi_d", "active": "pi_c", "gated": True, "waited_s": 0.24,
+                 "gate": {"open": False, "feet_dz_m": 0.061, "pelvis_speed": None, "joint_speed_rms": 1.7}})
+    text = _text(render(m.snapshot(), "g1", "x"))
+    for expected in ("pi_d via schedule  (gated)", "closed", "feet dz 0.06 m", "pelvis - m/s", "waited 0.2 s"):
+        assert expected in text, expected
 
 
 def test_estop_key_reaches_the_runtime_poll() -> None:
