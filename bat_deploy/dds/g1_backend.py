@@ -125,7 +125,7 @@ class G1DdsBackend:
                  max_age_s: float = 0.1, bad_crc_limit: int = 10, connect_timeout_s: float = 5.0,
                  other_writer_window_s: float = 0.3, damp_kd: float | None = None,
                  republish_hz: float | None = None, release_sport_mode: bool = False,
-                 builtin_check_s: float | None = 1.0, port_base: int = DEFAULT_PORT_BASE,
+                 builtin_check_s: float | None = 2.0, port_base: int = DEFAULT_PORT_BASE,
                  log: Callable[[str], None] | None = None) -> None:
         self.interface = check_interface(interface)
         self.domain = int(domain)
