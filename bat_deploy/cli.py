@@ -91,7 +91,8 @@ def _print_summary(summary: dict) -> None:
                   "-" if err is None else f"{err:.3f}", ", ".join(figs))
     console.print(t)
     console.print(f"success: {'[green]yes' if summary['success'] else '[red]NO'}[/]   falls: {summary['falls']}   "
-                  f"switches: {summary['switches']}   real-time factor: {summary['real_time_factor']}x   "
+                  f"switches: {summary['switches']}   real-time factor: {summary['real_time_factor']}x"
+                  f"{' (with the MCAP record; --no-record runs faster)' if summary.get('recorded') else ''}   "
                   f"tick p50/p99: {summary['tick_us']['p50']}/{summary['tick_us']['p99']} us   "
                   f"stop: {summary['stop_reason']}")
     console.print(f"run folder: {summary['run_dir']}")

@@ -126,6 +126,7 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
                      frames_done=_frames_done(rt, task))
     summary = build_summary(rows, facts, bundle.control_dt, run_dir)
     summary["overruns"] = rt.overruns
+    summary["recorded"] = opts.record
     summary["bundle"] = bundle.name
     write_summary(summary, run_dir / "summary.json")
     if opts.summary_path is not None:
