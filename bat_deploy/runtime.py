@@ -156,11 +156,12 @@ class Runtime:
         self.gate = StabilityGate(mjcf_path or MJCF_PATH, self.joints, self.dt, self.cfg.gate)
         g = self.cfg.gate
 
-        def ticks(s: float | None) -> int | None:
-            return None if s is None else max(1, round(s / self.dt))
+        def ticks(s: float) -> int:
+            return max(1, round(s / self.dt))
 
-        self.switcher = Switcher(mode or ScheduleMode(), self.gate, min_dwell_ticks=ticks(self.cfg.min_dwell_s) or 1,
-                                 relax_after_ticks=ticks(g.relax_after_s), force_after_ticks=ticks(g.force_after_s))
+        self.switcher = Switcher(mode or ScheduleMode(), self.gate, min_dwell_ticks=ticks(self.cfg.min_dwell_s),
+                                 relax_after_ticks=None if g.relax_after_s is None else ticks(g.relax_after_s),
+                                 force_after_ticks=None if g.force_after_s is None else ticks(g.force_after_s))
         self.sm = StateMachine(self.joints, self.cfg.safety, self.dt)
         self.task_runner = TaskRunner(task, self.dt)
         self.tasks: dict[str, Task] = {task.name: task, **(tasks or {})}
@@ -179,6 +180,7 @@ class Runtime:
         outs = self.controllers[AGILE].policy.outputs
         self._ref_pos = outs["joint_pos"].reshape(-1) if "joint_pos" in outs else None
         self._ref_vel = outs["joint_vel"].reshape(-1) if "joint_vel" in outs else None
+        self._agile_state = self.controllers[AGILE].state
         self._n_transitions = 0
         self._op_vel = np.zeros(3)
         self._worker: InferenceWorker | None = None
@@ -195,7 +197,7 @@ class Runtime:
         sw, g = self.switcher, self.gate
         self._emit({"t": t, "kind": "decision", "tick": self.tick, "omega": None, "signals": [None, None, None],
                     "source": sw.mode.name, "choice": SLOTS[sw.last_want], "active": SLOTS[sw.active],
-                    "gated": sw.last_want != sw.active, "waited_s": sw.blocked_by_gate * self.dt,
+                    "gated": sw.last_want != sw.active, "waited_s": sw.waited_ticks * self.dt,
                     "gate": {"open": g.open, "feet_dz_m": g.feet_dz_m, "pelvis_speed": g.pelvis_speed,
                              "joint_speed_rms": g.joint_speed_rms}})
 
@@ -217,7 +219,7 @@ class Runtime:
             m = self.ctx.motion
             m.joint_pos[:] = self._ref_pos
             if self._ref_vel is not None:
-                if self.controllers[AGILE].state.holding:
+                if self._agile_state.holding:
                     m.joint_vel.fill(0.0)
                 else:
                     m.joint_vel[:] = self._ref_vel
@@ -345,7 +347,7 @@ class Runtime:
                     err = worker.error
                     self._inference_failed = f"pi_c inference failed: {err!r}" if err else "pi_c inference timed out"
                     self._worker = None
-                t6 = perf()
+                t6 = perf()  # the switch stage is timed from here
                 stage[_S["obs_d"]] = (t3 - t2) * 1e-3
                 stage[_S["obs_c"]] = (t4 - t3) * 1e-3
                 stage[_S["infer_d"]] = (t5 - t4) * 1e-3

@@ -140,11 +140,11 @@ class StateMachine:
         self._lo = self.joints.pos_lower - self.cfg.joint_limit_margin_rad
         self._hi = self.joints.pos_upper + self.cfg.joint_limit_margin_rad
         self._below = np.zeros(self.joints.num_joints, dtype=bool)
+        self._above = np.zeros(self.joints.num_joints, dtype=bool)
         self._speed_max = self.joints.vel_limit * self.cfg.joint_speed_factor
         self._abs_dq = np.zeros(self.joints.num_joints)
         self._fast = np.zeros(self.joints.num_joints, dtype=bool)
         self._fast_streak = 0
-        self._above = np.zeros(self.joints.num_joints, dtype=bool)
 
     @property
     def mode_name(self) -> str:

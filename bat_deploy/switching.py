@@ -75,7 +75,7 @@ class Switcher:
         active: Slot driving the robot now.
         dwell_ticks: Ticks since the last switch.
         min_dwell_ticks: Minimum ticks between switches.
-        blocked_by_gate: Ticks a wanted hand-over to pi_D has been waiting for the gate.
+        blocked_by_gate: Decisions a wanted hand-over to pi_D has waited for the gate (in ticks: ``waited_ticks``).
         relax_after_ticks: After waiting this long, both feet down is enough (speeds ignored); None = never.
         force_after_ticks: After waiting this long, hand over regardless; None = never.
         last_want: The slot the mode proposed at its latest decision.
@@ -102,6 +102,11 @@ class Switcher:
     last_reason: str = ""
     _tick: int = 0
 
+    @property
+    def waited_ticks(self) -> int:
+        """Ticks the current hand-over to pi_D has been waiting for the gate (0 when none waits)."""
+        return self.blocked_by_gate * self.mode.period_ticks
+
     def step(self, desired_by_task: int) -> int | None:
         """Advance one tick; returns the new slot when a switch happens now, else None."""
         self._tick += 1
@@ -117,7 +122,7 @@ class Switcher:
             return None
         reason = "mode"
         if want == STABLE:
-            waited = self.blocked_by_gate * self.mode.period_ticks
+            waited = self.waited_ticks
             if self.gate.open:
                 reason = "gate"
             elif self.force_after_ticks is not None and waited >= self.force_after_ticks:
