@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from bat_deploy.recording.reader import RunData, read_run
-from bat_deploy.report import CONTROLLER_COLORS, _dt, _spans, tracking_error
+from bat_deploy.report import CONTROLLER_COLORS, control_dt_of, tracking_error, value_spans
 from bat_deploy.tick_record import CONTROLLERS, MODES, STAGES
 
 RUN = MODES.index("RUN")
@@ -54,7 +54,7 @@ def compare_runs(a: str | Path, b: str | Path) -> dict[str, Any]:
         total = run.ticks["stage_us"][:, STAGES.index("total")].astype(np.float64) if len(run.ticks) else None
         faults = [e.get("fault") for e in run.events if e.get("kind") == "fault"]
         out[key] = {"path": str(run.path), "task": run.meta.get("task"), "backend": run.meta.get("backend"),
-                    "run_s": float(len(ticks) * _dt(run.ticks, run.meta)) if len(ticks) else 0.0,
+                    "run_s": float(len(ticks) * control_dt_of(run.ticks, run.meta)) if len(ticks) else 0.0,
                     "faults": faults,
                     "tick_us": None if total is None else {"p50": float(np.percentile(total, 50)),
                                                            "p99": float(np.percentile(total, 99))}}
@@ -64,7 +64,7 @@ def compare_runs(a: str | Path, b: str | Path) -> dict[str, Any]:
         j = np.clip(np.searchsorted(sb, sa), 0, len(sb) - 1)
         j_prev = np.maximum(j - 1, 0)
         j = np.where(np.abs(sb[j_prev] - sa) < np.abs(sb[j] - sa), j_prev, j)
-        near = np.abs(sb[j] - sa) <= 0.5 * _dt(rb.ticks, rb.meta) + 1e-9
+        near = np.abs(sb[j] - sa) <= 0.5 * control_dt_of(rb.ticks, rb.meta) + 1e-9
         d = np.abs(ta["q"].astype(np.float64) - tb["q"][j]).mean(axis=1)
         div[near] = d[near]
     matched = np.isfinite(div)
@@ -76,8 +76,8 @@ def compare_runs(a: str | Path, b: str | Path) -> dict[str, Any]:
         ea, eb = err_a[ma], err_b[mb]
         segments.append({
             "segment": int(seg),
-            "a_s": round(float(ma.sum() * _dt(ra.ticks, ra.meta)), 3),
-            "b_s": round(float(mb.sum() * _dt(rb.ticks, rb.meta)), 3),
+            "a_s": round(float(ma.sum() * control_dt_of(ra.ticks, ra.meta)), 3),
+            "b_s": round(float(mb.sum() * control_dt_of(rb.ticks, rb.meta)), 3),
             "a_err_rad": float(np.nanmean(ea)) if np.isfinite(ea).any() else None,
             "b_err_rad": float(np.nanmean(eb)) if np.isfinite(eb).any() else None,
             "divergence_mean_rad": float(div[both].mean()) if both.any() else None,
@@ -111,7 +111,7 @@ def plot_compare(cmp: dict[str, Any], path: Path) -> Path:
     ax = axes[2]
     for row, (ticks, s) in enumerate(((ta, sa), (tb, sb))):
         dt = float(np.median(np.diff(s))) if len(s) > 1 else 0.02
-        for t0, t1, v in _spans(ticks["active"], s, dt):
+        for t0, t1, v in value_spans(ticks["active"], s, dt):
             ax.broken_barh([(t0, t1 - t0)], (1 - row + 0.1, 0.8), color=CONTROLLER_COLORS[CONTROLLERS[v]])
     ax.set_yticks([1.5, 0.5], ["a", "b"])
     ax.set_xlabel("time since RUN (s)   [controller: blue pi_d, orange pi_c]")

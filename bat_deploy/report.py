@@ -41,7 +41,7 @@ def tracking_error(ticks: np.ndarray) -> np.ndarray:
     return out
 
 
-def _spans(values: np.ndarray, t: np.ndarray, dt: float) -> list[tuple[float, float, int]]:
+def value_spans(values: np.ndarray, t: np.ndarray, dt: float) -> list[tuple[float, float, int]]:
     """Runs of equal values as (t_start, t_end, value)."""
     if not len(values):
         return []
@@ -51,7 +51,8 @@ def _spans(values: np.ndarray, t: np.ndarray, dt: float) -> list[tuple[float, fl
     return [(float(t[s]), float(t[e - 1]) + dt, int(values[s])) for s, e in zip(starts, ends, strict=True)]
 
 
-def _dt(ticks: np.ndarray, meta: dict[str, Any]) -> float:
+def control_dt_of(ticks: np.ndarray, meta: dict[str, Any]) -> float:
+    """Control period of a record (s): from its metadata, else the median tick spacing (0.02 s fallback)."""
     if "control_dt" in meta:
         return float(meta["control_dt"])
     return float(np.median(np.diff(ticks["t"]))) if len(ticks) > 1 else 0.02
@@ -68,7 +69,7 @@ def summarize(run: RunData) -> dict[str, Any]:
     if n == 0:
         out.update(duration_s=0.0, faults=[e for e in run.events if e.get("kind") == "fault"])
         return out
-    dt = _dt(ticks, meta)
+    dt = control_dt_of(ticks, meta)
     t = ticks["t"]
     tick_no = ticks["tick"]
     out["duration_s"] = float(t[-1] - t[0] + dt)
@@ -82,7 +83,7 @@ def summarize(run: RunData) -> dict[str, Any]:
                                for i, c in enumerate(CONTROLLERS)}
     switches = int((np.diff(ticks["active"]) != 0).sum())
     out["switches"] = switches
-    dwell = [e - s for s, e, _ in _spans(ticks["active"], t, dt)]
+    dwell = [e - s for s, e, _ in value_spans(ticks["active"], t, dt)]
     out["mean_dwell_s"] = float(np.mean(dwell))
     err = tracking_error(ticks)
     has = np.isfinite(err)
@@ -109,13 +110,13 @@ def summarize(run: RunData) -> dict[str, Any]:
 
 def _shade_controllers(ax: Any, ticks: np.ndarray, t: np.ndarray, dt: float) -> None:
     run = MODES.index("RUN")
-    for s, e, v in _spans(np.where(ticks["mode"] == run, ticks["active"], -1), t, dt):
+    for s, e, v in value_spans(np.where(ticks["mode"] == run, ticks["active"], -1), t, dt):
         if v >= 0:
             ax.axvspan(s, e, color=CONTROLLER_COLORS[CONTROLLERS[v]], alpha=0.22, lw=0)
 
 
 def _mode_strip(ax: Any, ticks: np.ndarray, t: np.ndarray, dt: float) -> None:
-    for s, e, v in _spans(ticks["mode"], t, dt):
+    for s, e, v in value_spans(ticks["mode"], t, dt):
         ax.axvspan(s, e, color=MODE_COLORS[MODES[v]], lw=0)
         if e - s > 0.04 * (t[-1] - t[0] + dt):
             ax.text((s + e) / 2, 0.5, MODES[v], ha="center", va="center", fontsize=8, color="white")
@@ -139,7 +140,7 @@ def plot_switching_timeline(run: RunData, path: Path) -> Path:
 
     ticks = run.ticks
     t = ticks["t"] - ticks["t"][0]
-    dt = _dt(ticks, run.meta)
+    dt = control_dt_of(ticks, run.meta)
     fig, (ax, ax_om, ax_m) = plt.subplots(3, 1, figsize=(12, 5.2), sharex=True,
                                           gridspec_kw={"height_ratios": [5, 1.6, 0.5]})
     err = tracking_error(ticks)
@@ -173,7 +174,7 @@ def plot_tick_latency(run: RunData, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     ticks = run.ticks
-    dt_us = _dt(ticks, run.meta) * 1e6
+    dt_us = control_dt_of(ticks, run.meta) * 1e6
     stages = ticks["stage_us"].astype(np.float64)
     total = stages[:, STAGES.index("total")]
     fig, (ax, ax_s) = plt.subplots(1, 2, figsize=(12, 4.2), gridspec_kw={"width_ratios": [3, 2]})
@@ -216,7 +217,7 @@ def plot_fault_timeline(run: RunData, path: Path) -> Path:
     ticks = run.ticks
     t0 = float(ticks["t"][0])
     t = ticks["t"] - t0
-    dt = _dt(ticks, run.meta)
+    dt = control_dt_of(ticks, run.meta)
     fig, (ax_m, ax_f, ax_o) = plt.subplots(3, 1, figsize=(12, 4.6), sharex=True,
                                            gridspec_kw={"height_ratios": [0.6, 2, 1.4]})
     _mode_strip(ax_m, ticks, t, dt)
