@@ -189,6 +189,15 @@ class G1DdsBackend:
             raise FaultError(f"no valid rt/lowstate on interface {self.interface!r}, domain {self.domain} "
                              f"within {self.connect_timeout_s:.1f} s ({why}): is the robot (or bat-sim) "
                              "running on this interface and domain?")
+        if self.builtin_check_s is not None and not self.release_sport_mode:
+            name = self.builtin_controller(self.builtin_check_s)
+            if name:
+                raise FaultError(f"Unitree's built-in controller '{name}' is active and owns the motors; "
+                                 "refusing to start (low-level commands would fight it). Release it with "
+                                 "--release-sport-mode (the robot goes limp: hoist it or lay it down first).")
+            if name is None:
+                self._log("motion_switcher did not answer: could not check for Unitree's built-in controller")
+        # the built-in check above runs inside the window that watches rt/lowcmd: no extra start-up time
         remaining = self.other_writer_window_s - (self.clock.now() - t0)
         if remaining > 0:
             time.sleep(remaining)
@@ -199,14 +208,6 @@ class G1DdsBackend:
                              f"({others} writer(s), {samples} recent sample(s)); refusing to start. Stop "
                              "the other controller first (if it just crashed, its DDS lease expires within "
                              "~10 s).")
-        if self.builtin_check_s is not None and not self.release_sport_mode:
-            name = self.builtin_controller(self.builtin_check_s)
-            if name:
-                raise FaultError(f"Unitree's built-in controller '{name}' is active and owns the motors; "
-                                 "refusing to start (low-level commands would fight it). Release it with "
-                                 "--release-sport-mode (the robot goes limp: hoist it or lay it down first).")
-            if name is None:
-                self._log("motion_switcher did not answer: could not check for Unitree's built-in controller")
         raw = inbox.latest[0]  # type: ignore[index]
         self._decoder.load(raw)
         self.mode_machine = self._decoder.mode_machine
