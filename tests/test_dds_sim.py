@@ -193,7 +193,7 @@ def test_runtime_drives_bat_sim_through_ramp_hold_run(bundle, tmp_path) -> None:
 ])
 def test_wire_faults_damp_within_the_watchdog_bound(bundle, tmp_path, fault, why) -> None:
     rt, be, rows, _ = run_over_dds(bundle, tmp_path, 24, [{"kind": "stand", "duration_s": 30}],
-                                   remote="start@0.5", faults=fault, max_s=8.0)
+                                   remote="start@0.5,start@1.5", faults=fault, max_s=8.0)  # 2nd: a late runtime
     assert rt.stop_reason.startswith("DAMP"), (rt.stop_reason, be.fault, rt.sm.transitions)
     assert why in be.fault, (be.fault, rt.stop_reason)
     damp_t = next(t for t, _, b, _ in rt.sm.transitions if b == "DAMP")
