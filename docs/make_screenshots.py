@@ -5,7 +5,7 @@ signals) and of a real MuJoCo run of the default task (``monitor_sim.png``), and
 
 The monitor frame is the real view rendered from a real ``TelemetryClient`` connected over loopback zenoh
 to a ``TelemetrySink`` fed by the synthetic 50 Hz producer; rich's styled lines are drawn into a PNG with
-Pillow (DejaVu Sans Mono). ``docs/report/`` holds ``bat_deploy.report`` plots of a 60 s synthetic record
+Pillow (DejaVu Sans Mono). ``docs/report/`` holds ``bat_deploy.analysis.report`` plots of a 60 s synthetic record
 with a fault near the end, left unclosed (no summary/footer, as after a crash); ``docs/report_sim/`` those
 of a real run: the default task in lockstep MuJoCo through ``bat-deploy --sim mujoco``.
 """
@@ -26,15 +26,15 @@ from PIL import Image, ImageDraw, ImageFont
 from rich.console import Console
 from rich.terminal_theme import MONOKAI
 
-from bat_deploy.monitor import render
-from bat_deploy.operator_input import OperatorInputs
-from bat_deploy.recording.mcap_recorder import McapRecorder
-from bat_deploy.report import report
-from bat_deploy.telemetry.client import TelemetryClient
-from bat_deploy.telemetry.config import TelemetryConfig, free_loopback_endpoint
-from bat_deploy.telemetry.operator_link import OperatorLink
-from bat_deploy.telemetry.synthetic import SyntheticRun, run_paced
-from bat_deploy.tick_record import new_tick_record
+from bat_deploy.analysis.report import report
+from bat_deploy.apps.monitor import render
+from bat_deploy.apps.synthetic import SyntheticRun, run_paced
+from bat_deploy.core.tick_record import new_tick_record
+from bat_deploy.io.recording.mcap_recorder import McapRecorder
+from bat_deploy.io.telemetry.client import TelemetryClient
+from bat_deploy.io.telemetry.config import TelemetryConfig, free_loopback_endpoint
+from bat_deploy.operators.inputs import OperatorInputs
+from bat_deploy.operators.operator_link import OperatorLink
 
 DOCS = Path(__file__).resolve().parent
 FONT_DIR = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
@@ -103,8 +103,9 @@ def sim_monitor_screenshot(path: Path, at_s: float = 27.0) -> Path:
     tmp = Path(tempfile.mkdtemp())
     env = dict(os.environ, PYTHONPATH=str(DOCS.parent))
     client = TelemetryClient(endpoint=ep, retry_s=0.05).start()
-    proc = subprocess.Popen([sys.executable, "-m", "bat_deploy.cli", "--sim", "mujoco", "--telemetry", "--realtime",
-                             "--zenoh-endpoint", ep, "--runs", str(tmp), "--quiet", "--no-record"], env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "bat_deploy.apps.cli", "--sim", "mujoco", "--telemetry",
+                             "--realtime", "--zenoh-endpoint", ep, "--runs", str(tmp), "--quiet", "--no-record"],
+                            env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         client.wait_connected(30.0)
@@ -139,7 +140,7 @@ def sim_report_screenshots(out: Path) -> dict[str, str]:
     """Report plots of a real run: the default task in lockstep MuJoCo through ``bat-deploy --sim mujoco``."""
     tmp = Path(tempfile.mkdtemp())
     env = dict(os.environ, PYTHONPATH=str(DOCS.parent))
-    subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--sim", "mujoco", "--runs", str(tmp), "--quiet"],
+    subprocess.run([sys.executable, "-m", "bat_deploy.apps.cli", "--sim", "mujoco", "--runs", str(tmp), "--quiet"],
                    check=True, env=env, stdout=subprocess.DEVNULL)
     summary = report(next(tmp.glob("*/run.mcap")), out)
     shutil.rmtree(tmp, ignore_errors=True)
@@ -160,7 +161,7 @@ segments:
 def compare_screenshot(path: Path, domain: int = 61) -> Path:
     """``report --compare`` of the same task through the robot's code path (``--robot g1 --interface lo``
     against ``bat-sim``) and in-process MuJoCo."""
-    from bat_deploy.compare import compare_runs, plot_compare
+    from bat_deploy.analysis.compare import compare_runs, plot_compare
 
     tmp = Path(tempfile.mkdtemp())
     task = tmp / "task.yaml"
@@ -171,14 +172,14 @@ def compare_screenshot(path: Path, domain: int = 61) -> Path:
                             "--remote-script", "start@6,A@9.5", "--duration", "60"], env=env,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--robot", "g1", "--interface", "lo", "--domain",
+        subprocess.run([sys.executable, "-m", "bat_deploy.apps.cli", "--robot", "g1", "--interface", "lo", "--domain",
                         str(domain), "--runs", str(tmp / "robot"), *common], env=env, check=True,
                        stdout=subprocess.DEVNULL)
     finally:
         sim.terminate()
         sim.wait()
-    subprocess.run([sys.executable, "-m", "bat_deploy.cli", "--sim", "mujoco", "--runs", str(tmp / "sim"), *common],
-                   env=env, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([sys.executable, "-m", "bat_deploy.apps.cli", "--sim", "mujoco", "--runs", str(tmp / "sim"),
+                    *common], env=env, check=True, stdout=subprocess.DEVNULL)
     out = plot_compare(compare_runs(next((tmp / "robot").iterdir()), next((tmp / "sim").iterdir())), path)
     shutil.rmtree(tmp, ignore_errors=True)
     return out

@@ -3,7 +3,7 @@
 Inputs are the decisions of the training set (D_Op), in time order: the switching policy's logits, the
 option model's tokens and logits, and episode ids (the recent-token histogram restarts with each episode,
 as it does at runtime). Everything is computed with the runtime's own signal functions
-(``bat_deploy.fusion``), so a deployed Omega is normalised exactly as during calibration.
+(``bat_deploy.switching.fusion``), so a deployed Omega is normalised exactly as during calibration.
 """
 
 from __future__ import annotations
@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bat_deploy.errors import ConfigError
-from bat_deploy.fusion import (
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.policy.onnx_runner import make_session
+from bat_deploy.switching.fusion import (
     SIGNALS,
     FusionCalibration,
     TokenWindow,
@@ -21,7 +22,6 @@ from bat_deploy.fusion import (
     kl_divergence,
     smoothed_histogram,
 )
-from bat_deploy.policy.onnx_runner import make_session
 
 PERCENTILES = np.arange(101, dtype=np.float64)
 """Percentile grid of the tables (0, 1, ..., 100)."""

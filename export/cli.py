@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from bat_deploy.errors import BatDeployError, ConfigError
+from bat_deploy.core.errors import BatDeployError, ConfigError
 
 
 def _ints(text: str) -> list[int]:

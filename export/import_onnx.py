@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from bat_deploy.bundle import (
+from bat_deploy.config.bundle import (
     DEFAULT_MANIFEST,
     MANIFEST_NAME,
     check_layout,
@@ -32,13 +32,13 @@ from bat_deploy.bundle import (
     measure_clip_frames,
     resolve_file,
 )
-from bat_deploy.contract import read_contract, verify_contract
-from bat_deploy.errors import ConfigError
+from bat_deploy.config.contract import read_contract, verify_contract
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.joints import JointTable
+from bat_deploy.core.spec import ControllerSpec, load_yaml
 from bat_deploy.policy.onnx_runner import OnnxPolicy
-from bat_deploy.spec import ControllerSpec, load_yaml
 from export.manifest import commit_bundle, file_ref, load_spec, read_gains
 from robot_configs import get_robot
-from robot_configs.g1_29dof import JointTable
 
 _NAME_KEYS = ("dof_names", "joint_names")
 _KP_KEYS = ("kp", "stiffness")
@@ -132,7 +132,7 @@ def import_onnx(onnx_path: Path, spec_ref: str | dict, slot: str, out_dir: Path,
     if slot not in ("pi_d", "pi_c"):
         raise ConfigError(str(onnx_path), "--slot", f"is {slot!r}; expected pi_d or pi_c")
     if isinstance(spec_ref, dict):
-        from bat_deploy.spec import parse_controller_spec
+        from bat_deploy.core.spec import parse_controller_spec
 
         mapping, spec = spec_ref, parse_controller_spec(spec_ref, "<spec>")
     else:

@@ -13,9 +13,9 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from bat_deploy.errors import ConfigError
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.spec import ControllerSpec
 from bat_deploy.policy.onnx_runner import make_session
-from bat_deploy.spec import ControllerSpec
 
 PARITY_SCHEMA = "bat-export/parity@1"
 """Schema tag of a parity report."""

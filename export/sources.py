@@ -26,7 +26,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from bat_deploy.errors import ConfigError
+from bat_deploy.core.errors import ConfigError
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"elu": nn.ELU, "relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU,
                                            "leaky_relu": nn.LeakyReLU, "gelu": nn.GELU}

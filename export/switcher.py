@@ -18,10 +18,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from bat_deploy.bundle import MANIFEST_NAME, check_layout, load_switcher
-from bat_deploy.errors import ConfigError
-from bat_deploy.fusion import FusionCalibration
-from bat_deploy.spec import ControllerSpec
+from bat_deploy.config.bundle import MANIFEST_NAME, check_layout, load_switcher
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.spec import ControllerSpec
+from bat_deploy.switching.fusion import FusionCalibration
 from export.calibration import calibrate, load_calibration_data, run_graph
 from export.controller import ParityError
 from export.manifest import commit_bundle, file_ref, load_spec

@@ -2,7 +2,7 @@
 
 The graph's inputs and outputs are named and shaped as the spec declares (static batch of 1, the runtime's
 shapes). Export uses the TorchScript-based exporter at opset :data:`OPSET` (it needs no extra packages);
-the contract (spec, gains, joint names) goes into ``metadata_props`` (see ``bat_deploy.contract``).
+the contract (spec, gains, joint names) goes into ``metadata_props`` (see ``bat_deploy.config.contract``).
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import numpy as np
 import onnx
 import torch
 
-from bat_deploy.contract import contract_metadata
-from bat_deploy.errors import ConfigError
-from bat_deploy.spec import ControllerSpec
+from bat_deploy.config.contract import contract_metadata
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.spec import ControllerSpec
 from export import EXPORTER
 from export.parity import DEFAULT_TOLERANCE, ParityReport, compare, random_inputs, recorded_inputs, torch_reference
 

@@ -1,6 +1,7 @@
 """Robot descriptions: joint tables, the project's own MJCF models and policy observation specs."""
 
-from robot_configs.g1_29dof import G1_29DOF, MJCF_PATH, JointTable
+from bat_deploy.core.joints import JointTable
+from robot_configs.g1_29dof import G1_29DOF, MJCF_PATH
 
 ROBOTS: dict[str, JointTable] = {"g1": G1_29DOF, "g1_29dof": G1_29DOF}
 """Registry of supported robots by CLI name."""

@@ -18,7 +18,7 @@ What it does, like the robot and Unitree's simulator (domain 1 on ``lo`` by defa
 
 Remote: terminal keys ``s`` start, ``a`` A, ``d`` select, ``e``/space L1+R1 (e-stop), ``b`` release band,
 arrows left stick; for unattended runs ``--remote-script "start@2,A@5"`` presses named buttons
-(see :func:`bat_deploy.dds.remote.parse_keys`; chords as ``L1+R1``) at simulated seconds for 0.2 s, and
+(see :func:`bat_deploy.backends.dds.remote.parse_keys`; chords as ``L1+R1``) at simulated seconds for 0.2 s, and
 ``ly=0.5@8+3`` holds a stick (lx, ly, rx, ry) at a value from 8 s for 3 s.
 Faults for tests: ``--fault-script "silence@8+1,badcrc@9+0.2,mode_machine@10=6"`` (stop publishing, corrupt
 CRCs, change ``mode_machine`` at simulated seconds; ``+D`` duration in s, default to the end).
@@ -44,14 +44,15 @@ from pathlib import Path
 
 import numpy as np
 
-from bat_deploy.dds.codec import LowCmdDecoder, LowStateEncoder
-from bat_deploy.dds.config import DEFAULT_PORT_BASE, check_interface
-from bat_deploy.dds.motion_switcher import MotionSwitcherService
-from bat_deploy.dds.remote import ESTOP_KEYS, Key, encode_remote, parse_keys
-from bat_deploy.dds.transport import RawReader, RawWriter, close_participant, open_participant
-from bat_deploy.dds.unitree_hg import TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_
-from bat_deploy.errors import BatDeployError, ConfigError
-from bat_deploy.state import RobotCommand, RobotState
+from bat_deploy.backends.dds.codec import LowCmdDecoder, LowStateEncoder
+from bat_deploy.backends.dds.config import DEFAULT_PORT_BASE, check_interface
+from bat_deploy.backends.dds.motion_switcher import MotionSwitcherService
+from bat_deploy.backends.dds.remote import encode_remote
+from bat_deploy.backends.dds.transport import RawReader, RawWriter, close_participant, open_participant
+from bat_deploy.backends.dds.unitree_hg import TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_
+from bat_deploy.core.errors import BatDeployError, ConfigError
+from bat_deploy.core.state import RobotCommand, RobotState
+from bat_deploy.operators.remote import ESTOP_KEYS, Key, parse_keys
 from robot_configs import G1_29DOF, JointTable
 from sim2sim.mujoco_backend import Press
 from sim2sim.physics import ElasticBand, G1Physics
@@ -61,7 +62,7 @@ PRESS_HOLD_S = 0.2
 
 
 STICK_AXES = ("lx", "ly", "rx", "ry")
-"""Stick names in :attr:`bat_deploy.state.RemoteState.sticks` order."""
+"""Stick names in :attr:`bat_deploy.core.state.RemoteState.sticks` order."""
 
 
 @dataclass(frozen=True)
@@ -403,7 +404,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BatDeployError as err:
         print(f"bat-sim: {err}", file=sys.stderr)
         return err.exit_code
-    from bat_deploy.operator_input import TerminalKeys
+    from bat_deploy.operators.inputs import TerminalKeys
 
     keys = TerminalKeys(sim.on_terminal_key)
     has_keys = keys.start()

@@ -1,4 +1,4 @@
-"""In-process MuJoCo backend: the G1 in lockstep simulation behind :class:`bat_deploy.backend.RobotBackend`.
+"""In-process MuJoCo backend: the G1 in lockstep simulation behind :class:`bat_deploy.core.backend.RobotBackend`.
 
 Timing contract: the clock is simulated time. ``clock.wait_until(deadline)`` advances physics (200 Hz by
 default) to the deadline, so a 50 Hz runtime loop runs 4 physics steps per tick, deterministically and as
@@ -14,7 +14,7 @@ simulation's current state) unless a fault is injected.
 
 The operator's wireless remote is simulated: :meth:`MujocoBackend.press` schedules key presses on the
 simulated timeline and ``state.remote.keys`` shows the keys held at read time (bit layout: see
-:class:`bat_deploy.state.RemoteState`).
+:class:`bat_deploy.core.state.RemoteState`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bat_deploy.state import RobotCommand, RobotState
+from bat_deploy.core.snapshot import Stateful
+from bat_deploy.core.state import RobotCommand, RobotState
 from robot_configs import G1_29DOF, JointTable
 from sim2sim.physics import PHYSICS_DT_S, ElasticBand, G1Physics
 
@@ -46,7 +47,7 @@ class Press:
 
 
 @dataclass
-class Faults:
+class Faults(Stateful):
     """Fault injection for tests of the runtime's fault handling. Each counter is consumed one per call.
 
     Attributes:
@@ -54,6 +55,8 @@ class Faults:
         stale_reads: The next reads report no fresh state (``read`` returns False, state untouched).
         dropped_writes: The next writes are lost on the way (the drivers keep the previous command).
     """
+
+    STATE_FIELDS = ("dropped_writes", "nan_reads", "stale_reads")
 
     nan_reads: int = 0
     stale_reads: int = 0
@@ -79,7 +82,7 @@ class SimClock:
         self._be._advance_to(deadline_s)
 
 
-class MujocoBackend:
+class MujocoBackend(Stateful):
     """The simulated G1 behind the runtime's backend interface (lockstep by default).
 
     Args:
@@ -98,12 +101,15 @@ class MujocoBackend:
         presses: Remote presses to schedule, e.g. ``[Press(Key.START, 0.5)]``.
 
     Attributes:
-        name, clock, realtime: See :class:`bat_deploy.backend.RobotBackend`.
+        name, clock, realtime: See :class:`bat_deploy.core.backend.RobotBackend`.
         physics: The :class:`G1Physics` (None before ``connect``); for pushes, the band, ground truth.
         active: True after ``activate()``.
         faults: Fault injection counters (:class:`Faults`).
+        fault: Why the last ``read`` returned False ("" when it returned True).
         overruns: Realtime mode: deadlines the wall clock had already passed when waited for.
     """
+
+    STATE_FIELDS = ("physics", "active", "fault", "faults", "overruns", "_band")
 
     def __init__(self, mjcf_path: str | Path | None = None, table: JointTable = G1_29DOF, *,
                  physics_dt_s: float = PHYSICS_DT_S, control_dt_s: float = CONTROL_DT_S,
@@ -125,6 +131,7 @@ class MujocoBackend:
         self.active = False
         self.faults = Faults()
         self.overruns = 0
+        self.fault = ""
         self._want_viewer = viewer
         self._viewer: Any = None
         self._base_height = base_height_m
@@ -168,7 +175,9 @@ class MujocoBackend:
         f = self.faults
         if f.stale_reads > 0:
             f.stale_reads -= 1
+            self.fault = "injected stale read"
             return False
+        self.fault = ""
         phys.fill_state(state)
         t = phys.time_s
         keys = 0

@@ -26,8 +26,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from bat_deploy.errors import ConfigError
-from bat_deploy.state import RobotCommand, RobotState
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.snapshot import Stateful
+from bat_deploy.core.state import RobotCommand, RobotState
 from robot_configs import G1_29DOF, MJCF_PATH, JointTable
 
 PHYSICS_DT_S = 0.005
@@ -170,9 +171,11 @@ def _named_id(model: mujoco.MjModel, path: Path, obj: mujoco.mjtObj, name: str, 
     return int(i)
 
 
-class _Gather:
+class _Gather(Stateful):
     """A motor-order view of scattered MjData entries: a zero-copy slice when the addresses are
     contiguous and increasing (the project's MJCF), else a preallocated buffer refreshed by ``np.take``."""
+
+    STATE_FIELDS = ("out",)
 
     def __init__(self, src: np.ndarray, adr: np.ndarray) -> None:
         self._src, self._adr = src, adr
@@ -186,7 +189,7 @@ class _Gather:
         return self.out
 
 
-class G1Physics:
+class G1Physics(Stateful):
     """One simulated G1: MJCF, motor-driver PD emulation, privileged and lowstate-shaped readouts.
 
     Args:
@@ -204,6 +207,23 @@ class G1Physics:
         dt: Physics step (s).
         ticks: Physics steps since the last reset.
     """
+
+    # the motor drivers' held command, the push in progress, the gantry, the readout buffers; MjData itself
+    # is saved whole (mj_copyData: contacts, warm start and sensor data included) by save_state
+    STATE_FIELDS = ("_kp", "_kd", "_bias", "_enabled", "_err", "_tau_ctrl", "_push_body", "_push_steps_left",
+                    "_band", "_band_anchor", "_band_gains", "_band_tmp", "_tilt_axis_w", "_non_foot", "ticks",
+                    "_q", "_dq", "_actuator_force")
+
+    def save_state(self) -> dict:
+        """The simulation's whole state: MjData (bit-exact) plus the fields above."""
+        spare = mujoco.MjData(self.model)
+        mujoco.mj_copyData(spare, self.model, self.data)
+        return {"data": spare, **super().save_state()}
+
+    def load_state(self, saved: dict) -> None:
+        """Restore into the SAME MjData buffers, so every numpy view of it stays valid."""
+        mujoco.mj_copyData(self.data, self.model, saved["data"])
+        super().load_state({k: v for k, v in saved.items() if k != "data"})
 
     def __init__(self, mjcf_path: str | Path | None = None, table: JointTable = G1_29DOF, *,
                  physics_dt_s: float = PHYSICS_DT_S, bodies: SimBodies | None = None) -> None:

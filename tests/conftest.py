@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bat_deploy.state import RobotState
+from bat_deploy.core.state import RobotState
 from robot_configs import G1_29DOF
 
 

@@ -15,19 +15,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bat_deploy.errors import ConfigError
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.joints import JointTable
+from bat_deploy.core.snapshot import Stateful
+from bat_deploy.core.spec import ControllerSpec, GroupSpec
 from bat_deploy.observations.context import ControllerState, ObsContext
 from bat_deploy.observations.terms import Compute, get_term
-from bat_deploy.spec import ControllerSpec, GroupSpec
-from robot_configs.g1_29dof import JointTable
 
 
-class HistoryRing:
+class HistoryRing(Stateful):
     """Fixed-length history of ``dim``-vectors with a zero-copy oldest-first window.
 
     Frames are written twice (at ``i`` and ``i + length``) so ``buf[i+1 : i+1+length]`` is always the
     window, oldest first, without copying.
     """
+
+    STATE_FIELDS = ("buf", "i")
 
     def __init__(self, length: int, dim: int) -> None:
         self.length = length
@@ -51,7 +54,9 @@ class HistoryRing:
 
 
 @dataclass
-class _Term:
+class _Term(Stateful):
+
+    STATE_FIELDS = ("frame", "ring")
     name: str
     compute: Compute
     dim: int
@@ -62,7 +67,9 @@ class _Term:
     out: np.ndarray  # view into the output vector
 
 
-class _Group:
+class _Group(Stateful):
+
+    STATE_FIELDS = ("frame", "ring", "terms")
     def __init__(self, g: GroupSpec, terms: list[_Term], frame: np.ndarray, out: np.ndarray) -> None:
         self.spec = g
         self.terms = terms
@@ -72,7 +79,7 @@ class _Group:
         self.out_rows = out.reshape(g.history, frame.size) if g.history > 1 else None
 
 
-class ObservationBuilder:
+class ObservationBuilder(Stateful):
     """Observation vector of one controller, built in place.
 
     Args:
@@ -82,6 +89,8 @@ class ObservationBuilder:
         ctl: This controller's state.
         out: Destination vector (float32, shape (obs_dim,)) — typically the graph input buffer.
     """
+
+    STATE_FIELDS = ("out", "groups")
 
     def __init__(self, spec: ControllerSpec, joints: JointTable, ctx: ObsContext, ctl: ControllerState,
                  out: np.ndarray | None = None) -> None:

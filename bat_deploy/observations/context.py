@@ -12,16 +12,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bat_deploy.core.joints import JointTable
+from bat_deploy.core.snapshot import Stateful
+from bat_deploy.core.state import RobotState
 from bat_deploy.observations import rotations as rot
-from bat_deploy.state import RobotState
-from robot_configs.g1_29dof import JointTable
 
 GRAVITY_W = np.array([0.0, 0.0, -1.0])
 """Unit gravity direction in the world frame."""
 
 
 @dataclass
-class VelocityCommand:
+class VelocityCommand(Stateful):
     """What a velocity (loco) controller is asked to do.
 
     Attributes:
@@ -32,6 +33,8 @@ class VelocityCommand:
         upper_ref: Arm reference joints, motor order of joints 15-28 (rad), shape (14,).
     """
 
+    STATE_FIELDS = ("vel", "stand", "base_height_m", "waist_ref", "upper_ref")
+
     vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
     stand: float = 1.0
     base_height_m: float = 0.75
@@ -40,7 +43,7 @@ class VelocityCommand:
 
 
 @dataclass
-class MotionFrame:
+class MotionFrame(Stateful):
     """The current frame of the whole-body reference motion (world frame = motion's frame).
 
     Attributes:
@@ -52,6 +55,8 @@ class MotionFrame:
         yaw_rate: Reference yaw rate (rad/s).
         valid: False until a motion source filled it.
     """
+
+    STATE_FIELDS = ("joint_pos", "joint_vel", "root_pos_w", "root_quat_wxyz", "root_lin_vel_b", "yaw_rate", "valid")
 
     num_joints: int
     joint_pos: np.ndarray = field(init=False)
@@ -67,7 +72,7 @@ class MotionFrame:
         self.joint_vel = np.zeros(self.num_joints)
 
 
-class ObsContext:
+class ObsContext(Stateful):
     """Shared inputs of every observation term for the current tick.
 
     Attributes:
@@ -84,6 +89,9 @@ class ObsContext:
         policy_state: Switcher's view of the switching state (dwell fraction, gate open, motion
             progress), shape (3,).
     """
+
+    STATE_FIELDS = ("command", "motion", "executed_action", "policy_state", "projected_gravity", "roll_pitch",
+                    "selection", "torso_quat_wxyz", "_tmp", "_waist")
 
     def __init__(self, state: RobotState, joints: JointTable) -> None:
         self.state = state
@@ -117,7 +125,7 @@ class ObsContext:
         rot.axis_angle_mul(self._tmp, 1, q[ip], self.torso_quat_wxyz)
 
 
-class ControllerState:
+class ControllerState(Stateful):
     """One controller's own memory between ticks.
 
     Attributes:
@@ -134,6 +142,8 @@ class ControllerState:
             reference pose is held, e.g. after a phrase until the hand-back): reference velocities are
             then presented as zero, consistent with a held pose.
     """
+
+    STATE_FIELDS = ("active", "holding", "last_action", "motion_yaw", "phase", "robot_yaw", "standing", "time_step")
 
     def __init__(self, action_dim: int, outputs: dict[str, np.ndarray], phase_dt: float) -> None:
         self.last_action = np.zeros(action_dim)

@@ -19,10 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from bat_deploy.errors import ConfigError
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.joints import JointTable
 from bat_deploy.observations import rotations as rot
 from bat_deploy.observations.context import ControllerState, ObsContext
-from robot_configs.g1_29dof import ARM_JOINTS, JointTable
+from robot_configs.g1_29dof import ARM_JOINTS
 
 Compute = Callable[[ObsContext, ControllerState, np.ndarray], None]
 Factory = Callable[[dict[str, Any], JointTable, Any], Compute]

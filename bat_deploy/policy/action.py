@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from bat_deploy.errors import ConfigError
-from bat_deploy.spec import ActionSpec
-from robot_configs.g1_29dof import JointTable
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.joints import JointTable
+from bat_deploy.core.snapshot import Stateful
+from bat_deploy.core.spec import ActionSpec
 
 
-class ActionDecoder:
+class ActionDecoder(Stateful):
     """Turns a raw action (dim,) into PD position targets (num_joints,), in place.
 
     Attributes:
@@ -22,6 +23,8 @@ class ActionDecoder:
         offset: Per-joint offset (rad), shape (num_joints,).
         clip: Raw-action clip or None.
     """
+
+    STATE_FIELDS = ("full", "_scaled")
 
     def __init__(self, spec: ActionSpec, joints: JointTable, source: str = "<spec>") -> None:
         self.spec = spec

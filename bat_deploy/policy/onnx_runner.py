@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
-from bat_deploy.errors import ConfigError
-from bat_deploy.spec import ControllerSpec
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.snapshot import Stateful
+from bat_deploy.core.spec import ControllerSpec
 
 
 def make_session(path: str | Path) -> ort.InferenceSession:
@@ -34,17 +35,12 @@ def make_session(path: str | Path) -> ort.InferenceSession:
         raise ConfigError(path, "", f"is not a loadable ONNX model: {exc}") from None
 
 
-def _static_shape(shape: list, path: Path, what: str) -> tuple[int, ...]:
-    dims = []
-    for d in shape:
-        if isinstance(d, int):
-            dims.append(d)
-        else:  # symbolic batch dimension -> 1
-            dims.append(1)
-    return tuple(dims)
+def _static_shape(shape: list) -> tuple[int, ...]:
+    """A graph's declared shape with symbolic (batch) dimensions read as 1."""
+    return tuple(d if isinstance(d, int) else 1 for d in shape)
 
 
-class OnnxPolicy:
+class OnnxPolicy(Stateful):
     """A policy graph checked against its spec, with bound buffers.
 
     Attributes:
@@ -52,13 +48,15 @@ class OnnxPolicy:
         outputs: Output buffers by name (float32, graph shapes), written by :meth:`run`.
     """
 
+    STATE_FIELDS = ("inputs", "outputs")
+
     def __init__(self, path: str | Path, spec: ControllerSpec, label: str | None = None) -> None:
         self.path = Path(path)
         self.spec = spec
         label = label or str(self.path)
         self.session = make_session(self.path)
-        graph_in = {i.name: _static_shape(i.shape, self.path, "input") for i in self.session.get_inputs()}
-        graph_out = {o.name: _static_shape(o.shape, self.path, "output") for o in self.session.get_outputs()}
+        graph_in = {i.name: _static_shape(i.shape) for i in self.session.get_inputs()}
+        graph_out = {o.name: _static_shape(o.shape) for o in self.session.get_outputs()}
         declared_in = {i.name: i.shape for i in spec.inputs}
         if set(graph_in) != set(declared_in):
             raise ConfigError(label, "inputs", f"graph inputs are {sorted(graph_in)} but the spec "
@@ -86,6 +84,11 @@ class OnnxPolicy:
     def metadata(self) -> dict[str, str]:
         """The graph's ``metadata_props`` (e.g. holosoma's ``dof_names``, ``kp``, ``kd`` as JSON strings)."""
         return dict(self.session.get_modelmeta().custom_metadata_map)
+
+    def reset_buffers(self) -> None:
+        """Zero every bound input and output buffer (as freshly opened)."""
+        for buf in (*self.inputs.values(), *self.outputs.values()):
+            buf.fill(0.0)
 
     def run(self) -> None:
         """Run the graph on the bound input buffers, writing the bound output buffers."""

@@ -23,7 +23,7 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from bat_deploy.errors import ConfigError
+from bat_deploy.core.errors import ConfigError
 from sim2sim.eval.jobs import default_workers, make_jobs, run_local, run_ray
 from sim2sim.eval.metrics import aggregate
 from sim2sim.eval.modes import MODE_NAMES

@@ -1,9 +1,8 @@
-"""Decision modes that need more context than ``propose(desired_by_task, active)`` gives, and the
-time-clocked task runner of the evaluation.
+"""Decision modes of the evaluation that need more context than ``propose(desired_by_task, active)`` gives.
 
-Both modes implement :class:`bat_deploy.switching.DecisionMode` and are bound to the running
-:class:`~bat_deploy.runtime.Runtime` (``mode.bind(rt)``) to read the task and the reference; the runtime's
-:class:`~bat_deploy.switching.Switcher` still applies its guards (minimum dwell, the stability gate for
+Both modes implement :class:`bat_deploy.switching.switcher.DecisionMode` and are bound to the running
+:class:`~bat_deploy.runtime.loop.Runtime` (``mode.bind(rt)``) to read the task and the reference; the runtime's
+:class:`~bat_deploy.switching.switcher.Switcher` still applies its guards (minimum dwell, the stability gate for
 hand-backs) to whatever they propose.
 """
 
@@ -12,24 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from bat_deploy.switching import AGILE, STABLE, FixedMode, ScheduleMode
-from bat_deploy.tasks import TaskRunner
+from bat_deploy.switching.modes import FixedMode, ScheduleMode
+from bat_deploy.switching.switcher import AGILE, STABLE
 from sim2sim.eval.reference import ClipReference
 
 MODE_NAMES = ("fixed_d", "fixed_c", "schedule", "heuristic", "oracle")
 """Decision modes ``bat-eval`` knows (learned modes join later)."""
-
-
-class ClockedTaskRunner(TaskRunner):
-    """The task runner with the paper's clock: a dance phrase plays in real time from the moment its
-    segment begins, whichever controller is active (the deployment's :class:`TaskRunner` advances the
-    phrase only while the tracker drives). Everything else (segment order, commands, the held last frame
-    until the hand-back, the rest frame before a dance) is the base class's."""
-
-    def step(self, t_s: float, agile_active: bool, vel_out: Any) -> int:
-        """Advance one tick; see :meth:`TaskRunner.step`."""
-        in_dance = not self.done and self.segment.frames is not None
-        return super().step(t_s, agile_active or in_dance, vel_out)
 
 
 @dataclass
@@ -97,4 +84,4 @@ def make_eval_mode(name: str, clip: ClipReference) -> Any:
     raise ValueError(f"unknown decision mode {name!r}; choose from {', '.join(MODE_NAMES)}")
 
 
-__all__ = ["MODE_NAMES", "ClockedTaskRunner", "HeuristicMode", "LabelMode", "make_eval_mode"]
+__all__ = ["MODE_NAMES", "HeuristicMode", "LabelMode", "make_eval_mode"]

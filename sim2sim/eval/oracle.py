@@ -26,13 +26,14 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from bat_deploy.switching import AGILE, STABLE, FixedMode
+from bat_deploy.switching.switcher import AGILE, STABLE
 from sim2sim.eval.modes import LabelMode
 from sim2sim.eval.rewards import TickReward
 from sim2sim.eval.snapshot import Snapshot
@@ -66,25 +67,12 @@ class OracleConfig:
         return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:12]
 
 
-class _OpenGate:
-    """Stand-in for the stability gate during a rollout: hand-backs are always allowed."""
-
-    open = True
-
-
-OPEN_GATE = _OpenGate()
-"""A gate that is always open (oracle rollouts and the oracle mode)."""
-
-
-class _HorizonReachedError(Exception):
-    pass
-
-
 class SlidingHorizonOracle:
     """Labels the closed loop with the better controller; drives a :class:`LabelMode` with the label.
 
-    Call :meth:`bind` once the runtime exists, then from the runtime's per-tick callback call
-    :meth:`rollout_tick` while :attr:`in_rollout` and :meth:`on_tick` otherwise (see the runner).
+    Call :meth:`bind` once the runtime exists, then :meth:`on_tick` after every main-trajectory tick (see
+    the runner). A rollout drives :meth:`Runtime.step` itself, ``horizon`` times, with the same per-tick
+    hooks as the main trajectory.
 
     Attributes:
         values: V_D, V_C of the latest evaluation. fell: whether each rollout fell (2,).
@@ -107,16 +95,15 @@ class SlidingHorizonOracle:
         self.evaluations = 0
         self.fresh = False
         self._rt: Any = None
+        self._hooks: Callable[[Any], None] = lambda rt: None
         self._roots: list[object] = []
-        self._k = 0
-        self._acc = 0.0
-        self._disc = 1.0
-        self._last_r = 0.0
         self._run_ticks = 0
 
-    def bind(self, rt: Any, extra_roots: list[object]) -> None:
-        """Attach to the runtime; ``extra_roots`` are stateful helpers the snapshot must also capture."""
+    def bind(self, rt: Any, hooks: Callable[[Any], None], extra_roots: list[object]) -> None:
+        """Attach to the runtime; ``hooks(rt)`` runs after every rollout tick (pushes, reward) as after a
+        main-trajectory tick; ``extra_roots`` are stateful helpers the snapshot must also capture."""
         self._rt = rt
+        self._hooks = hooks
         self._roots = [rt, *extra_roots]
 
     # ------------------------------------------------------------------ closed loop
@@ -132,7 +119,7 @@ class SlidingHorizonOracle:
 
     def evaluate(self, rt: Any) -> None:
         """Roll out both controllers from the current state and update the labels."""
-        snap = Snapshot(self._roots, exclude=[self, self.mode])
+        snap = Snapshot(self._roots)
         for slot in (STABLE, AGILE):
             self.values[slot] = self._rollout(rt, slot)
             self.fell[slot] = self.reward.fallen
@@ -154,35 +141,27 @@ class SlidingHorizonOracle:
 
     # ------------------------------------------------------------------ rollouts
     def _rollout(self, rt: Any, slot: int) -> float:
-        sw = rt.switcher
-        sw.mode = FixedMode(slot, "oracle-rollout")
-        sw.min_dwell_ticks = 0
-        sw.gate = OPEN_GATE
-        self._k, self._acc, self._disc, self._last_r = 0, 0.0, 1.0, 0.0
+        """V_slot from here: ``slot`` forced in at once, ``horizon`` ticks of the runtime's own step."""
+        rt.switcher.force(slot)
+        acc, disc, last_r, k = 0.0, 1.0, 0.0, 0
         self.in_rollout = True
         try:
-            # continue exactly as the interrupted loop would: next tick, physics advanced one period
-            rt.tick += 1
-            rt.backend.clock.wait_until(float(rt.rec["t"]) + rt.dt)
-            rt._loop()
-        except _HorizonReachedError:
-            pass
+            while k < self.cfg.horizon:
+                rt.wait_next()
+                ended = rt.step()
+                self._hooks(rt)
+                last_r = float(self.reward.last[0])
+                acc += disc * last_r
+                disc *= self.cfg.gamma
+                k += 1
+                if self.reward.fallen or ended:
+                    break
         finally:
             self.in_rollout = False
-        if self._k < self.cfg.horizon and not self.reward.fallen:  # the task ended: bootstrap with the last r
+        if k < self.cfg.horizon and not self.reward.fallen:  # the task ended: bootstrap with the last r
             g = self.cfg.gamma
-            rest = self._disc * (1.0 - g ** (self.cfg.horizon - self._k)) / (1.0 - g)
-            self._acc += rest * self._last_r
-        return self._acc
-
-    def rollout_tick(self, r: float) -> None:
-        """One rollout tick's reward; ends the rollout at the horizon or at a fall."""
-        self._acc += self._disc * r
-        self._disc *= self.cfg.gamma
-        self._last_r = r
-        self._k += 1
-        if self._k >= self.cfg.horizon or self.reward.fallen:
-            raise _HorizonReachedError
+            acc += disc * (1.0 - g ** (self.cfg.horizon - k)) / (1.0 - g) * last_r
+        return acc
 
 
 # ---------------------------------------------------------------------------------------------- labels
@@ -279,5 +258,5 @@ def write_dop_index(folder: str | Path, suite: str, cfg: OracleConfig) -> dict[s
     return index
 
 
-__all__ = ["DOP_FIELDS", "DOP_SCHEMA", "OPEN_GATE", "OracleConfig", "SlidingHorizonOracle", "dop_done", "read_dop",
+__all__ = ["DOP_FIELDS", "DOP_SCHEMA", "OracleConfig", "SlidingHorizonOracle", "dop_done", "read_dop",
            "smooth_labels", "write_dop", "write_dop_index"]

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from bat_deploy.state import RobotCommand, RobotState
+from bat_deploy.core.snapshot import Stateful
+from bat_deploy.core.state import RobotCommand, RobotState
 from robot_configs import MJCF_PATH
 from sim2sim.eval.suite import Push, SensorModel, Terrain
 
@@ -34,8 +35,10 @@ class FiredPush:
     segment_kind: str
 
 
-class PushScheduler:
+class PushScheduler(Stateful):
     """Applies a sequence's pushes at their times (call :meth:`on_tick` once per runtime tick)."""
+
+    STATE_FIELDS = ("fired", "_done")
 
     def __init__(self, pushes: tuple[Push, ...]) -> None:
         self.pushes = pushes
@@ -57,11 +60,22 @@ class PushScheduler:
                 self.fired.append(FiredPush(t_run, p, int(rt.switcher.active), tr.segment.kind))
 
 
-class SensorBackend:
+class SensorBackend(Stateful):
     """A backend whose lowstate is delayed by ``model.latency_ticks`` ticks and noisy (see module doc).
 
     Everything else (clock, physics, elastic band, presses) is the wrapped backend's.
     """
+
+    STATE_FIELDS = ("inner", "_q", "_dq", "_gyro", "_quat", "_i", "_filled", "_noise_n", "_noise_3")
+
+    def save_state(self) -> dict:
+        """The latency ring, the wrapped backend and the noise generator's state."""
+        return {"rng": self.rng.bit_generator.state, **super().save_state()}
+
+    def load_state(self, saved: dict) -> None:
+        """Put back what :meth:`save_state` returned."""
+        self.rng.bit_generator.state = saved["rng"]
+        super().load_state({k: v for k, v in saved.items() if k != "rng"})
 
     def __init__(self, inner: Any, model: SensorModel, seed: int = 0, num_joints: int = 29) -> None:
         self.inner = inner

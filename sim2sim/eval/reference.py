@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bat_deploy.bundle import Bundle
+from bat_deploy.config.bundle import Bundle
 from bat_deploy.policy.onnx_runner import OnnxPolicy
 
 

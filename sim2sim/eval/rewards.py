@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bat_deploy.core.snapshot import Stateful
 from sim2sim.eval.reference import ClipReference
 
 LEGS = slice(0, 12)
@@ -86,8 +87,8 @@ def total_reward(cfg: RewardConfig, r_vel: float, r_pose: float, r_reg: float) -
     return cfg.w_vel * r_vel + cfg.w_pose * r_pose + cfg.w_reg * r_reg + cfg.w_alive
 
 
-class TickReward:
-    """Evaluates the switching reward once per tick from a running :class:`bat_deploy.runtime.Runtime`.
+class TickReward(Stateful):
+    """Evaluates the switching reward once per tick from a running :class:`bat_deploy.runtime.loop.Runtime`.
 
     Also holds what the tick's reference IS (for traces and metrics): ``v_cmd`` (3,), ``q_ref`` (n,) or
     NaN, ``frame`` (clip row or -1), ``kind`` (segment kind code). Stateful (previous action, fallen);
@@ -97,6 +98,8 @@ class TickReward:
         fallen: True once a fall was seen (non-foot floor contact or DAMP after RUN).
         last: (r, r_vel, r_pose, r_reg) of the last tick.
     """
+
+    STATE_FIELDS = ("v", "v_cmd", "q_ref", "prev_action", "da", "frame", "kind", "fallen", "has_prev", "last")
 
     def __init__(self, clip: ClipReference, default_pose: np.ndarray, cfg: RewardConfig | None = None) -> None:
         self.cfg = cfg or RewardConfig()

@@ -1,9 +1,10 @@
 """One evaluation run: a suite sequence under a decision mode, on the in-process MuJoCo backend.
 
-The run is the deployment runtime's own loop (:class:`bat_deploy.runtime.Runtime`), started as in the
-sim2sim demo (elastic band until RUN, the scripted operator presses start and run). The per-tick callback
-fires due pushes, evaluates the switching reward, records the trace (preallocated arrays) and, for the
-``oracle`` mode, runs the sliding-horizon oracle. Nothing here re-implements the loop.
+The run is the deployment runtime's own loop (:meth:`bat_deploy.runtime.loop.Runtime.run`), started as in
+the sim2sim demo (elastic band until RUN, the scripted operator presses start and run). After every tick the
+evaluation's hooks fire due pushes and score the switching reward; then the trace is recorded (preallocated
+arrays) and, for the ``oracle`` mode, the sliding-horizon oracle evaluates (its rollouts drive
+:meth:`~bat_deploy.runtime.loop.Runtime.step` themselves). Nothing here re-implements the loop.
 """
 
 from __future__ import annotations
@@ -14,10 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from bat_deploy.bundle import Bundle, load_bundle
-from bat_deploy.runtime import RunConfig, Runtime, ScriptedOperator
-from sim2sim.eval.modes import ClockedTaskRunner, make_eval_mode
-from sim2sim.eval.oracle import OPEN_GATE, OracleConfig, SlidingHorizonOracle, smooth_labels
+from bat_deploy.config.bundle import Bundle, load_bundle
+from bat_deploy.operators.scripted import ScriptedOperator
+from bat_deploy.runtime.loop import RunConfig, Runtime
+from bat_deploy.switching.switcher import SwitcherConfig
+from sim2sim.eval.modes import make_eval_mode
+from sim2sim.eval.oracle import OracleConfig, SlidingHorizonOracle, smooth_labels
 from sim2sim.eval.perturb import PushScheduler, SensorBackend, terrain_mjcf
 from sim2sim.eval.reference import ClipReference, clip_reference
 from sim2sim.eval.rewards import RewardConfig, TickReward
@@ -148,30 +151,30 @@ def run_sequence(seq: Sequence, mode_name: str, *, clock: str = "time", bundle_p
     capacity = int((seq.task.duration_s + slack_s + START_S) / bundle.control_dt) + 10
     trace = Trace(capacity, bundle.robot.num_joints)
 
-    def on_tick(rt: Runtime) -> None:
+    def hooks(rt: Runtime) -> None:
+        # what the evaluation adds to every tick, main trajectory and oracle rollouts alike
         pushes.on_tick(rt)
+        if rt.run_t0 is not None:
+            reward.step(rt)
+
+    def on_tick(rt: Runtime) -> None:
+        hooks(rt)
         if rt.run_t0 is None:
-            return
-        reward.step(rt)
-        if oracle is not None and oracle.in_rollout:
-            oracle.rollout_tick(reward.last[0])
             return
         if oracle is not None:
             oracle.on_tick(rt)
         trace.record(rt, reward, oracle)
 
-    cfg = RunConfig(max_s=seq.task.duration_s + slack_s + START_S)
+    # the oracle's own stability gating (Agg <= alpha_thr) and its rollouts, which try every hand-back with
+    # privileged physics, replace the deployment's proprioceptive gate; the dwell guard stays
+    cfg = RunConfig(max_s=seq.task.duration_s + slack_s + START_S, task_clock="time" if clock == "time" else
+                    "controller", switcher=SwitcherConfig(gated=oracle is None))
     rt = Runtime(be, bundle, seq.task, mode=mode, operators=[BandReleasingOperator(backend=be)], config=cfg,
                  on_tick=on_tick)
-    if clock == "time":
-        rt.task_runner = ClockedTaskRunner(seq.task, rt.dt)
     if hasattr(mode, "bind"):
         mode.bind(rt)
     if oracle is not None:
-        # the oracle's own stability gating (Agg <= alpha_thr) and its rollouts, which try every hand-back
-        # with privileged physics, replace the deployment's proprioceptive gate; the dwell guard stays
-        rt.switcher.gate = OPEN_GATE
-        oracle.bind(rt, [pushes, reward])
+        oracle.bind(rt, hooks, [pushes, reward])
     rt.run()
     arrays = trace.arrays()
     if oracle is not None and trace.n:

@@ -33,9 +33,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bat_deploy.errors import ConfigError
-from bat_deploy.spec import load_yaml
-from bat_deploy.tasks import TASK_SCHEMA, Task, parse_task
+from bat_deploy.config.tasks import TASK_SCHEMA, Task, parse_task
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.spec import load_yaml
 
 SUITE_SCHEMA = "bat-eval/suite@1"
 SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"

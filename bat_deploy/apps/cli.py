@@ -1,0 +1,216 @@
+"""``bat-deploy``: run the BAT controller on a G1 or in MuJoCo, and the tools around it.
+
+    bat-deploy --sim mujoco [--task FILE] [--bundle DIR] [--summary PATH] [--viewer] [--realtime]
+    bat-deploy --robot g1 --interface IF [--domain N] [--bundle DIR] [--task FILE]
+    ... [--telemetry] [--commands] [--zenoh-config FILE]   (operator link over zenoh; see bat-monitor)
+    bat-deploy check [BUNDLE] [--robot g1] [--interface IF [--domain N]]
+    bat-deploy report RUN
+    bat-deploy bench [--json PATH]
+    bat-deploy send COMMAND [VALUE ...]   (one operator command over zenoh, e.g. estop, start, cmd_vel 0.3 0 0)
+
+Bad input (bundle, task, MJCF) is reported as one paragraph naming the file, field and expected value,
+with exit code 2 and nothing moved.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from bat_deploy.core.errors import BatDeployError
+
+SUBCOMMANDS = ("check", "report", "bench", "send")
+
+
+def _run_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="bat-deploy", description=__doc__.split("\n\n")[0].replace("``", ""),
+                                epilog="Sub-commands: check, report, bench, send (bat-deploy SUBCOMMAND --help).")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--sim", choices=["mujoco"], help="run against the in-process MuJoCo simulator")
+    where.add_argument("--robot", choices=["g1"], help="run on a Unitree G1 over DDS")
+    p.add_argument("--bundle", type=Path, help="deployment bundle folder (default: the holosoma pair)")
+    p.add_argument("--task", type=Path, action="append",
+                   help="task YAML, or a built-in: 'demo' (stand, walk, dance phrase; the default in simulation) or "
+                        "'stand' (stand in place, steered by the remote's sticks; the default on the robot); "
+                        "repeat to offer more tasks for selection (keys 1-9, zenoh cmd/task) - the first one runs "
+                        "unless another is selected before RUN")
+    p.add_argument("--mode", default="schedule", help="switching decision mode: schedule, fixed_d, fixed_c")
+    p.add_argument("--summary", type=Path, help="also write the summary JSON here")
+    p.add_argument("--runs", type=Path, default=Path("runs"), help="parent folder of run folders (default: runs)")
+    p.add_argument("--no-record", action="store_true", help="do not write the MCAP record")
+    p.add_argument("--mjcf", type=Path, help="simulate this MJCF instead (same joint names, e.g. a mesh model)")
+    p.add_argument("--viewer", action="store_true",
+                   help="open MuJoCo's viewer (needs a display); paced at wall-clock speed unless --fast")
+    p.add_argument("--fast", action="store_true", help="with --viewer: do not pace the simulation")
+    p.add_argument("--manual-start", action="store_true",
+                   help="simulation: wait for an operator's start and run (keys s/a, zenoh with --commands) "
+                        "instead of starting from the command line - to rehearse the robot procedure")
+    p.add_argument("--realtime", action="store_true", help="pace the simulation at wall-clock speed")
+    p.add_argument("--max-s", type=float, help="hard limit on the run length (s)")
+    p.add_argument("--interface", default=None, help="robot: network interface of the G1 link (e.g. eth0; lo "
+                                                     "for the DDS simulator)")
+    p.add_argument("--domain", type=int, default=None, help="robot: DDS domain (default 0; 1 on lo)")
+    p.add_argument("--release-sport-mode", action="store_true",
+                   help="robot: release Unitree's built-in controller via motion_switcher before starting")
+    p.add_argument("--telemetry", action="store_true",
+                   help="zenoh operator link: telemetry, status, and the e-stop command (127.0.0.1 only unless "
+                        "--zenoh-config)")
+    p.add_argument("--commands", action="store_true",
+                   help="also accept start/run/stop/reset/cmd_vel/task over zenoh (implies --telemetry)")
+    p.add_argument("--zenoh-config", type=Path,
+                   help="JSON5 zenoh config for a robot<->laptop link on one chosen interface (docs/zenoh/)")
+    p.add_argument("--zenoh-endpoint", help="loopback listen endpoint (default tcp/127.0.0.1:7450)")
+    p.add_argument("--tick-decimation", type=int, default=1, help="publish every n-th tick (default 1 = 50 Hz)")
+    p.add_argument("--no-keyboard", action="store_true", help="ignore the terminal's keys")
+    p.add_argument("--parallel-inference", action="store_true",
+                   help="run the tracker's graph on a worker thread beside the loop (identical results; faster "
+                        "only with a free core - compare with `bat-deploy bench`)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def _print_summary(summary: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    t = Table(title=f"{summary.get('task')} on {summary.get('backend')}")
+    for col in ("segment", "kind", "ok", "joint err (rad)", "figures"):
+        t.add_column(col)
+    for s in summary["segments"]:
+        figs = []
+        for key, unit in (("drift_m", "m drift"), ("speed_mps", "m/s"), ("yaw_rate_rad_s", "rad/s yaw"),
+                          ("completed", "completed")):
+            if key in s:
+                figs.append(f"{s[key]} {unit}")
+        err = s.get("joint_error_rad")
+        t.add_row(s["name"], s["kind"], "[green]yes" if s["success"] else "[red]NO",
+                  "-" if err is None else f"{err:.3f}", ", ".join(figs))
+    console.print(t)
+    console.print(f"success: {'[green]yes' if summary['success'] else '[red]NO'}[/]   falls: {summary['falls']}   "
+                  f"switches: {summary['switches']}   real-time factor: {summary['real_time_factor']}x"
+                  f"{' (with the MCAP record; --no-record runs faster)' if summary.get('recorded') else ''}   "
+                  f"tick p50/p99: {summary['tick_us']['p50']}/{summary['tick_us']['p99']} us   "
+                  f"stop: {summary['stop_reason']}")
+    console.print(f"run folder: {summary['run_dir']}")
+
+
+def _sim_backend_and_operators(args: argparse.Namespace, bundle: Any) -> tuple[Any, list[Any]]:
+    """In-process MuJoCo with its start-up gantry, and who starts it: the command line (scripted start and
+    run), or with ``--manual-start`` an operator (the gantry then lets go at RUN)."""
+    from bat_deploy.operators.scripted import GantryRelease, ScriptedOperator
+    from sim2sim.mujoco_backend import MujocoBackend
+    from sim2sim.physics import ElasticBand
+
+    realtime = args.realtime or (args.viewer and not args.fast)  # a viewer is for watching at real speed
+    backend = MujocoBackend(args.mjcf, bundle.robot, control_dt_s=bundle.control_dt, realtime=realtime,
+                            viewer=args.viewer, elastic_band=ElasticBand())
+    operator = (GantryRelease(backend.release_elastic_band) if args.manual_start
+                else ScriptedOperator(on_run=backend.release_elastic_band))
+    return backend, [operator]
+
+
+def run_main(args: argparse.Namespace) -> int:
+    """``bat-deploy --sim mujoco`` / ``--robot g1``."""
+    from bat_deploy.config.bundle import load_bundle
+    from bat_deploy.config.tasks import load_task
+    from bat_deploy.operators.stack import OperatorOptions, OperatorStack
+    from bat_deploy.runtime.loop import RunConfig
+    from bat_deploy.runtime.session import SessionOptions, run_session
+    from bat_deploy.switching.modes import make_mode
+
+    bundle = load_bundle(args.bundle)
+    clip = bundle.controllers["pi_c"].clip_frames
+    # On the robot nothing walks or dances by itself unless a task says so: the default there is to stand
+    # and be steered by the remote's sticks. The simulation default is the demo.
+    default_task = "stand" if args.robot else "demo"
+    tasks = [load_task(path, bundle.control_dt, clip) for path in (args.task or [default_task])]
+    task = tasks[0]
+    # selectable by the task's own name and by what the operator typed after --task (e.g. "demo", a path)
+    selectable = {t.name: t for t in tasks} | {str(arg): t for arg, t in zip(args.task or [], tasks, strict=False)}
+    if args.robot and not args.task and not args.quiet:
+        print("bat-deploy: task 'stand' (the robot default): stand in place, left stick walks, right stick turns; "
+              "give --task FILE (or --task demo) for a scripted run", file=sys.stderr)
+    try:
+        mode = make_mode(args.mode)
+    except ValueError as exc:
+        raise BatDeployError(str(exc)) from None
+    opts = SessionOptions(run_root=args.runs, label=args.sim or args.robot, record=not args.no_record,
+                          progress=not args.quiet, summary_path=args.summary, max_s=args.max_s)
+    op_opts = OperatorOptions(telemetry=args.telemetry, commands=args.commands, zenoh_config=args.zenoh_config,
+                              endpoint=args.zenoh_endpoint, tick_decimation=args.tick_decimation,
+                              keyboard=not args.no_keyboard)
+    if args.sim:
+        backend, operators = _sim_backend_and_operators(args, bundle)
+    else:
+        from bat_deploy.apps.robot_session import robot_backend_and_operators
+        from bat_deploy.config.bundle import require_robot_sensors
+
+        require_robot_sensors(bundle)
+        backend, operators = robot_backend_and_operators(args, bundle)
+    stack = OperatorStack(op_opts, bundle.robot.num_joints, [t.name for t in tasks], clock=backend.clock.now)
+    try:
+        if not args.quiet:
+            print(f"bat-deploy: operators: {stack.describe()}", file=sys.stderr)
+        summary = run_session(backend, bundle, task, [*operators, stack], opts, mode=mode, extra_sinks=stack.sinks,
+                              config=RunConfig(parallel_inference=args.parallel_inference),
+                              mjcf_path=str(args.mjcf) if args.mjcf else None, tasks=selectable)
+    finally:
+        stack.close()
+    _print_summary(summary)
+    return 0 if summary["success"] else 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``bat-deploy``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] in SUBCOMMANDS:
+            return _subcommand(argv[0], argv[1:])
+        args = _run_parser().parse_args(argv)
+        return run_main(args)
+    except BatDeployError as exc:
+        print(f"bat-deploy: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("bat-deploy: interrupted; the robot was damped and the record closed", file=sys.stderr)
+        return 130
+
+
+def _subcommand(name: str, argv: list[str]) -> int:
+    if name == "report":
+        from bat_deploy.analysis.report import main_report
+
+        return main_report(argv)
+    if name == "bench":
+        from bat_deploy.apps.bench import main_bench
+
+        return main_bench(argv)
+    if name == "send":
+        from bat_deploy.apps.send import main_send
+
+        return main_send(argv)
+    p = argparse.ArgumentParser(prog="bat-deploy check", description="Validate a bundle without moving anything.")
+    p.add_argument("bundle", nargs="?", type=Path, help="bundle folder (default: the holosoma pair)")
+    p.add_argument("--robot", choices=["g1"], help="also require everything to be available on the real robot")
+    p.add_argument("--interface", help="also check the G1 link on this NIC (lowstate rate, CRC, mode_machine, "
+                                       "joints, IMU, remote; nothing is published); lo for bat-sim")
+    p.add_argument("--domain", type=int, default=None, help="DDS domain of the link check (default 0; 1 on lo)")
+    a = p.parse_args(argv)
+    try:
+        from bat_deploy.apps.check import check_main
+    except ImportError:
+        from bat_deploy.config.bundle import load_bundle
+
+        b = load_bundle(a.bundle)
+        print(f"bundle {b.name}: OK ({', '.join(b.controllers)})")
+        return 0
+    return check_main(str(a.bundle) if a.bundle else None, a.robot or ("g1" if a.interface else None),
+                      interface=a.interface, domain=a.domain)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

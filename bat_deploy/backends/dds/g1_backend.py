@@ -1,0 +1,377 @@
+"""The Unitree G1 over DDS behind :class:`bat_deploy.core.backend.RobotBackend` (``bat-deploy --robot g1``).
+
+Timing contract (wall clock, :class:`bat_deploy.backends.dds.clock.WallClock`):
+
+* ``rt/lowstate`` arrives at ~500 Hz. CycloneDDS' listener thread takes each sample as raw bytes
+  (no IDL deserialization), checks its CRC (~7 us) and publishes a reference to the newest good sample
+  with its receive time (one tuple assignment: no lock). Bad CRCs are counted as a streak and in total.
+* :meth:`G1DdsBackend.read` (the 50 Hz loop) decodes only that newest sample into the RobotState
+  (~8 us, no allocation of arrays) and never waits: it returns False, with :attr:`G1DdsBackend.fault`
+  saying why, when the sample is older than ``max_age_s``, a bad-CRC streak is running, or the robot's
+  ``mode_machine`` changed since connect (latched).
+* :meth:`G1DdsBackend.write` encodes the command with its CRC (~10 us) and publishes it at once
+  (reliable, keep-last 1, zero blocking time), with ``mode_pr`` as configured and ``mode_machine`` echoed
+  from the robot. Publish scheme: every control tick (default). Measured on the 2-vCPU dev VM
+  (``bat_deploy.apps.bench_dds.dds_publish_scheme``, 300 ticks of a 50 Hz loop with ~0.3 ms of work, 3 runs):
+  every tick, ``write`` costs ~65 us p50 / ~100 us p99 and the tick ~0.35 ms p50; a 500 Hz republisher
+  thread reached 440-495 Hz, used ~4 % of a core, and in 2 of 3 runs pushed the loop's tick p50 to
+  ~6.5 ms (p99 10-24 ms): the loop waits for the GIL behind the republisher (CPython's 5 ms switch
+  interval). The G1's motor drivers hold the last command between packets anyway (``unitree_rl_gym``'s
+  Python deploy commands the real G1 at 50 Hz), so the republisher buys nothing the robot needs and
+  costs the loop its timing. ``republish_hz`` keeps it available (it repeats the newest encoded command;
+  the loop only swaps a reference) for firmware that wants a steady 500 Hz stream.
+
+Start-up (``connect``): join the domain on the chosen NIC only; wait for the first good lowstate
+(``connect_timeout_s``), latch its ``mode_machine``; refuse to start (FaultError) when anyone else is
+already publishing ``rt/lowcmd`` (matched writers or samples within ``other_writer_window_s``, as
+unitree_rl_lab checks); optionally release Unitree's built-in controller via the motion_switcher RPC.
+Nothing is written before ``activate``; ``close`` sends damping (kp = 0, kd = ``damp_kd``) first.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from bat_deploy.backends.dds.clock import WallClock
+from bat_deploy.backends.dds.codec import LowCmdEncoder, LowStateDecoder
+from bat_deploy.backends.dds.config import DEFAULT_PORT_BASE, check_interface
+from bat_deploy.backends.dds.transport import RawReader, RawWriter, close_participant, open_participant
+from bat_deploy.backends.dds.unitree_hg import TOPIC_LOWCMD, TOPIC_LOWSTATE, LowCmd_, LowState_
+from bat_deploy.core.errors import FaultError
+from bat_deploy.core.joints import JointTable
+from bat_deploy.core.state import RobotCommand, RobotState
+
+MODE_PR = 0
+"""``mode_pr`` 0: ankles and waist commanded in pitch/roll (serial) coordinates, as in the joint table."""
+MODE_AB = 1
+
+
+class _LowStateInbox:
+    """Newest good lowstate from the listener thread: ``latest = (raw, t_rx, seq)``, replaced atomically
+    (``seq`` counts good samples)."""
+
+    def __init__(self, motor_index: np.ndarray, clock: Callable[[], float]) -> None:
+        self._check = LowStateDecoder(motor_index)  # used from the listener thread only
+        self._clock = clock
+        self.latest: tuple[bytes, float, int] | None = None
+        self.good = 0
+        self.received = 0
+        self.bad_crc_streak = 0
+        self.bad_crc_total = 0
+        self.bad_format = 0
+        self.reader: RawReader | None = None
+        self.arrived = threading.Event()
+
+    def on_data(self) -> None:
+        """Listener callback (CycloneDDS thread): take raw samples, keep the newest with a good CRC."""
+        if self.reader is None:
+            return
+        for raw in self.reader.take():
+            t_rx = self._clock()
+            self.received += 1
+            if not self._check.load(raw):
+                self.bad_format += 1
+                continue
+            if not self._check.crc_ok():
+                self.bad_crc_streak += 1
+                self.bad_crc_total += 1
+                continue
+            self.bad_crc_streak = 0
+            self.good += 1
+            self.latest = (raw, t_rx, self.good)
+            self.arrived.set()
+
+
+class G1DdsBackend:
+    """The G1 (or the DDS simulator on ``lo``) over its low-level DDS topics. See the module docstring.
+
+    Args:
+        interface: NIC wired to the robot (``eth0``, ``enp3s0``; ``lo`` for the simulator).
+        domain: DDS domain id (0 on the robot, 1 for the simulator on ``lo``).
+        joint_table: Joint table; ``motor_index`` maps joints to DDS motor slots.
+        mode_pr: ``mode_pr`` to command (0 PR, 1 AB).
+        max_age_s: A lowstate older than this is stale (s). 0.1 s = 50 missed samples at 500 Hz; with
+            the runtime's stale-tick count on top the robot damps ~0.2 s after the last good sample
+            (holosoma damps after 0.5 s, unitree_rl_lab times out after 1 s).
+        bad_crc_limit: This many consecutive bad-CRC lowstate samples make ``read`` fail.
+        connect_timeout_s: How long ``connect`` waits for the first lowstate (s).
+        other_writer_window_s: How long ``connect`` watches ``rt/lowcmd`` for another publisher (s).
+        damp_kd: Velocity gain of the damping command sent by ``close`` (Nm s/rad).
+        republish_hz: None: publish once per ``write`` (default). Else a thread republishes the newest
+            command at this rate.
+        release_sport_mode: Before anything else, release Unitree's built-in controller via the
+            motion_switcher RPC (CheckMode / ReleaseMode), reporting what it did on ``log``.
+        builtin_check_s: Without ``release_sport_mode``: ask motion_switcher (CheckMode, waiting this
+            long) whether Unitree's built-in controller is active, and refuse to start if it is (it owns
+            the motors; low-level commands would fight it). None = do not ask. A robot whose service does
+            not answer is reported on ``log`` and not refused.
+        port_base: CycloneDDS port base (tests isolate runs with it).
+        log: Where operator messages go (default: stderr).
+
+    Attributes:
+        name, clock, realtime: See :class:`bat_deploy.core.backend.RobotBackend`.
+        fault: Why the last ``read`` returned False ("" when it returned True).
+        mode_machine: The robot's ``mode_machine`` latched at connect (echoed in every lowcmd).
+        writes: Commands published by ``write`` so far.
+    """
+
+    def __init__(self, interface: str, domain: int, joint_table: JointTable, *, mode_pr: int = MODE_PR,
+                 max_age_s: float = 0.1, bad_crc_limit: int = 10, connect_timeout_s: float = 5.0,
+                 other_writer_window_s: float = 0.3, damp_kd: float | None = None,
+                 republish_hz: float | None = None, release_sport_mode: bool = False,
+                 builtin_check_s: float | None = 2.0, port_base: int = DEFAULT_PORT_BASE,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.interface = check_interface(interface)
+        self.domain = int(domain)
+        self.table = joint_table
+        self.mode_pr = int(mode_pr)
+        self.max_age_s = float(max_age_s)
+        self.bad_crc_limit = int(bad_crc_limit)
+        self.connect_timeout_s = float(connect_timeout_s)
+        self.other_writer_window_s = float(other_writer_window_s)
+        self.damp_kd = float(joint_table.damp_kd if damp_kd is None else damp_kd)
+        self.republish_hz = republish_hz
+        self.release_sport_mode = release_sport_mode
+        self.builtin_check_s = builtin_check_s
+        self.port_base = port_base
+        self.name = f"g1-dds ({interface}, domain {domain})"
+        self.clock = WallClock()
+        self.realtime = True
+        self.fault = ""
+        self.mode_machine = -1
+        self.writes = 0
+        self._log = log or (lambda msg: print(f"bat-deploy: {msg}", file=sys.stderr))
+        self._inbox = _LowStateInbox(joint_table.motor_index, self.clock.now)
+        self._decoder = LowStateDecoder(joint_table.motor_index)
+        self._encoder = LowCmdEncoder(joint_table.motor_index)
+        self._damp = RobotCommand(joint_table.num_joints)
+        self._participant = None
+        self._state_reader: RawReader | None = None
+        self._cmd_writer: RawWriter | None = None
+        self._active = False
+        self._latched_fault = ""
+        self._read_seq = 0
+        self._republisher: _Republisher | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def connect(self) -> None:
+        """Join the domain, wait for the robot's lowstate, refuse if someone else commands it.
+
+        Raises FaultError (before anything is published) on no lowstate or another lowcmd publisher.
+        """
+        self._participant = open_participant(self.interface, self.domain, self.port_base)
+        try:
+            self._connect()
+        except BaseException:
+            self._release()
+            raise
+
+    def _connect(self) -> None:
+        p = self._participant
+        t0 = self.clock.now()
+        watch = RawReader(p, TOPIC_LOWCMD, LowCmd_, depth=1)
+        if self.release_sport_mode:
+            from bat_deploy.backends.dds.motion_switcher import release_builtin_controller
+            release_builtin_controller(p, self._log)
+        inbox = self._inbox
+        inbox.reader = self._state_reader = RawReader(p, TOPIC_LOWSTATE, LowState_, depth=8,
+                                                      on_data=inbox.on_data)
+        inbox.on_data()  # samples that arrived before the listener was attached
+        if not inbox.arrived.wait(self.connect_timeout_s):
+            why = (f"{inbox.bad_crc_total} samples with a bad CRC" if inbox.bad_crc_total else
+                   f"{inbox.received} samples" if inbox.received else "no samples")
+            raise FaultError(f"no valid rt/lowstate on interface {self.interface!r}, domain {self.domain} "
+                             f"within {self.connect_timeout_s:.1f} s ({why}): is the robot (or bat-sim) "
+                             "running on this interface and domain?")
+        if self.builtin_check_s is not None and not self.release_sport_mode:
+            name = self.builtin_controller(self.builtin_check_s)
+            if name:
+                raise FaultError(f"Unitree's built-in controller '{name}' is active and owns the motors; "
+                                 "refusing to start (low-level commands would fight it). Release it with "
+                                 "--release-sport-mode (the robot goes limp: hoist it or lay it down first).")
+            if name is None:
+                self._log("motion_switcher did not answer: could not check for Unitree's built-in controller")
+        # the built-in check above runs inside the window that watches rt/lowcmd: no extra start-up time
+        remaining = self.other_writer_window_s - (self.clock.now() - t0)
+        if remaining > 0:
+            time.sleep(remaining)
+        others, samples = watch.matched_writers(), len(watch.take())
+        watch.close()
+        if others or samples:
+            raise FaultError(f"another process is already publishing rt/lowcmd on domain {self.domain} "
+                             f"({others} writer(s), {samples} recent sample(s)); refusing to start. Stop "
+                             "the other controller first (if it just crashed, its DDS lease expires within "
+                             "~10 s).")
+        raw = inbox.latest[0]  # type: ignore[index]
+        self._decoder.load(raw)
+        self.mode_machine = self._decoder.mode_machine
+        self._cmd_writer = RawWriter(p, TOPIC_LOWCMD, LowCmd_)
+        self._log(f"G1 lowstate on {self.interface} domain {self.domain}: mode_machine={self.mode_machine}, "
+                  f"tick={self._decoder.tick}")
+
+    def activate(self) -> None:
+        """Allow ``write`` to reach the motors (and start the republisher, if configured)."""
+        if self._cmd_writer is None:
+            raise RuntimeError("G1DdsBackend: call connect() first")
+        self._active = True
+        if self.republish_hz and self._republisher is None:
+            self._republisher = _Republisher(self._cmd_writer, self.republish_hz)
+            self._republisher.start()
+
+    def close(self) -> None:
+        """Send damping (kp = 0, kd = ``damp_kd`` at the last measured position), stop, leave the domain."""
+        if self._republisher is not None:
+            self._republisher.stop()
+            self._republisher = None
+        if self._active and self._cmd_writer is not None and self._inbox.latest is not None:
+            state = RobotState(self.table.num_joints)
+            self._decoder.load(self._inbox.latest[0])
+            self._decoder.decode_into(state)
+            self._damp.set_damping(self.damp_kd, state.q)
+            self._cmd_writer.write(self._encoder.encode(self._damp, self.mode_pr, self._echo()))
+            if self._cmd_writer.matched_readers():
+                # Let the damping land before the writer goes away (0.1 s at most); cyclonedds 11.0.1
+                # raises AttributeError instead of returning False when this times out.
+                with contextlib.suppress(AttributeError):
+                    self._cmd_writer.writer.wait_for_acks(100_000_000)
+        self._release()
+
+    def _release(self) -> None:
+        """Delete every DDS entity of this backend (the listener stops before this returns)."""
+        self._active = False
+        self._inbox.reader = None
+        if self._participant is not None:
+            close_participant(self._participant)
+        self._state_reader = None
+        self._cmd_writer = None
+        self._participant = None
+
+    # ------------------------------------------------------------------ per tick
+    def read(self, state: RobotState) -> bool:
+        """Decode the newest good lowstate into ``state`` (``stamp_s`` = its receive time). False, state
+        untouched, with :attr:`fault` set, when stale, in a bad-CRC streak, or after a mode change."""
+        inbox = self._inbox
+        latest = inbox.latest
+        if self._latched_fault:
+            if latest is not None:
+                self._decoder.load(latest[0])  # keep tracking the robot's mode_machine for the echo
+            self.fault = self._latched_fault
+            return False
+        if latest is None:
+            self.fault = "no lowstate received yet"
+            return False
+        if inbox.bad_crc_streak >= self.bad_crc_limit:
+            self.fault = (f"{inbox.bad_crc_streak} consecutive lowstate samples failed their CRC "
+                          f"({inbox.bad_crc_total} in total)")
+            return False
+        raw, t_rx, seq = latest
+        age = self.clock.now() - t_rx
+        if age > self.max_age_s:
+            self.fault = f"lowstate is {age * 1e3:.0f} ms old (bound {self.max_age_s * 1e3:.0f} ms)"
+            return False
+        dec = self._decoder
+        dec.load(raw)
+        if dec.mode_machine != self.mode_machine:
+            self._latched_fault = (f"robot mode_machine changed from {self.mode_machine} to "
+                                   f"{dec.mode_machine} mid-run")
+            self.fault = self._latched_fault
+            return False
+        dec.decode_into(state)
+        state.stamp_s = t_rx
+        self._read_seq = seq
+        self.fault = ""
+        return True
+
+    def write(self, command: RobotCommand) -> None:
+        """Encode and publish ``command`` (ignored until ``activate``)."""
+        if not self._active or self._cmd_writer is None:
+            return
+        wire = self._encoder.encode(command, self.mode_pr, self._echo())
+        if self._republisher is not None:
+            self._republisher.latest = bytes(wire)
+        else:
+            self._cmd_writer.write(wire)
+        self.writes += 1
+
+    # ------------------------------------------------------------------ diagnostics
+    def builtin_controller(self, timeout_s: float = 1.0) -> str | None:
+        """Name of Unitree's active built-in controller ("" = none), or None when motion_switcher did not
+        answer within ``timeout_s`` (after ``connect``; start-up code, never per tick)."""
+        from bat_deploy.backends.dds.motion_switcher import MotionSwitcherClient
+
+        if self._participant is None:
+            raise RuntimeError("G1DdsBackend: call connect() first")
+        try:
+            return MotionSwitcherClient(self._participant, timeout_s).check_mode().name
+        except FaultError:
+            return None
+
+    def wait_for_state(self, timeout_s: float) -> bool:
+        """Block until a good lowstate newer than the one the last ``read`` returned has arrived; False on
+        timeout (benchmarks and tools: the control loop never waits)."""
+        inbox, t_end = self._inbox, time.perf_counter() + timeout_s
+        while inbox.good == self._read_seq:
+            inbox.arrived.clear()
+            if inbox.good != self._read_seq:
+                break
+            if not inbox.arrived.wait(max(0.0, t_end - time.perf_counter())):
+                return False
+        return True
+
+    @property
+    def republisher_cpu_s(self) -> float:
+        """CPU time the republisher thread has used (s); 0 without one."""
+        return self._republisher.cpu_s if self._republisher is not None else 0.0
+
+    @property
+    def bad_crc_total(self) -> int:
+        """Lowstate samples rejected for their CRC since connect."""
+        return self._inbox.bad_crc_total
+
+    @property
+    def samples_received(self) -> int:
+        """Lowstate samples received since connect (good or not)."""
+        return self._inbox.received
+
+    def _echo(self) -> int:
+        """``mode_machine`` to send: the robot's current one (so damping is accepted after a change)."""
+        return self._decoder.mode_machine if self._latched_fault else self.mode_machine
+
+
+class _Republisher(threading.Thread):
+    """Publishes the newest encoded lowcmd at a fixed rate (absolute deadlines), until stopped."""
+
+    def __init__(self, writer: RawWriter, rate_hz: float) -> None:
+        super().__init__(name="lowcmd-republisher", daemon=True)
+        self._writer = writer
+        self._period = 1.0 / rate_hz
+        self._halt = threading.Event()
+        self.latest: bytes | None = None
+        self.sent = 0
+        self.cpu_s = 0.0
+
+    def run(self) -> None:
+        deadline = time.perf_counter()
+        cpu0 = time.thread_time()
+        while not self._halt.is_set():
+            wire = self.latest
+            if wire is not None:
+                self._writer.write(wire)
+                self.sent += 1
+            deadline += self._period
+            delay = deadline - time.perf_counter()
+            if delay > 0:
+                self._halt.wait(delay)
+            else:
+                deadline = time.perf_counter()
+            self.cpu_s = time.thread_time() - cpu0
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(timeout=1.0)

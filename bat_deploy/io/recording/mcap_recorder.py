@@ -1,0 +1,144 @@
+"""``McapRecorder``: writes every run to an MCAP file (opens in Foxglove), crash-safe, off the hot path.
+
+Timing contract: ``on_tick`` copies the record into a ring (``bat_deploy.io.ring``); every ``period_s``
+(default 0.1 s) the drain thread JSON-encodes the new records onto the channels of
+``bat_deploy.io.recording.channels`` and, every ``flush_period_s`` (default 0.5 s), closes the open chunk and
+flushes it to the OS, so a SIGKILL loses at most ~``flush_period_s + period_s`` of data (the file then has
+no summary/footer; ``bat_deploy.io.recording.reader`` reads it anyway). ``fsync_period_s`` also forces the
+data to disk (power loss). ``close`` (normal exit, Ctrl-C) writes the summary and footer.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.tick_record import tick_dtype
+from bat_deploy.io.recording.channels import (
+    DECISION_SCHEMA,
+    DECISIONS_TOPIC,
+    EVENT_SCHEMA,
+    EVENTS_TOPIC,
+    RUN_METADATA,
+    TICK_CHANNELS,
+    channel_schema,
+    encode_batch,
+)
+from bat_deploy.io.ring import RingSink, yield_gil
+from bat_deploy.io.telemetry.codec import dtype_to_json, to_json
+
+ENCODE_SLICE = 2
+"""Records encoded per channel between GIL yields."""
+
+
+def default_run_path(root: str | Path = "runs", label: str = "run") -> Path:
+    """``<root>/<UTC yyyymmdd-hhmmss>_<label>/run.mcap`` (the folder is not created here)."""
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    return Path(root) / f"{stamp}_{label}" / "run.mcap"
+
+
+class McapRecorder(RingSink):
+    """A ``RunSink`` that records a run to ``path``.
+
+    Args:
+        path: Output ``.mcap`` file; parent folders are created; an existing file is refused.
+        num_joints: Joints in the tick records.
+        period_s: Drain period (s).
+        flush_period_s: Chunk close + flush period (s): the most a SIGKILL loses, plus ``period_s``.
+        fsync_period_s: ``os.fsync`` period (s); None = never (the OS writes back on its own).
+        capacity: Ring slots (records buffered while the drain thread writes).
+        lossless: Wait instead of dropping when the ring is full: for lockstep simulation faster than
+            real time (the recorder encodes ~3000 ticks/s on the dev VM); never on the robot.
+    """
+
+    def __init__(self, path: str | Path, num_joints: int, period_s: float = 0.1, flush_period_s: float = 0.5,
+                 fsync_period_s: float | None = 2.0, capacity: int = 512, lossless: bool = False) -> None:
+        super().__init__(tick_dtype(num_joints), period_s, capacity, name="mcap-recorder", lossless=lossless)
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._file = open(self.path, "xb")  # noqa: SIM115 - owned until handle_close
+        except FileExistsError:
+            raise ConfigError(self.path, "", "a record already exists here; expected a new file per run "
+                              "(see default_run_path)") from None
+        self._writer = Writer(self._file, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="bat-deploy")
+        dtype = self.ring.dtype
+        self._tick_ids = [
+            self._writer.register_channel(ch.topic, "json", self._writer.register_schema(
+                ch.schema_name, "jsonschema", channel_schema(ch, dtype)))
+            for ch in TICK_CHANNELS
+        ]
+        w = self._writer
+        self._events_id = w.register_channel(
+            EVENTS_TOPIC, "json", w.register_schema("bat.Event", "jsonschema", EVENT_SCHEMA))
+        self._decisions_id = w.register_channel(
+            DECISIONS_TOPIC, "json", w.register_schema("bat.Decision", "jsonschema", DECISION_SCHEMA))
+        self._flush_period_s = flush_period_s
+        self._fsync_period_s = fsync_period_s
+        self._next_flush = 0.0
+        self._next_fsync = 0.0
+        self._wall_at_start_ns = time.time_ns()
+        self._offset_ns: int | None = None
+        self.messages_written = 0
+
+    def on_start(self, meta: dict[str, Any]) -> None:
+        """Stamp the wall clock (anchors log times: ``wall_at_start + t - t_first``), then start draining."""
+        self._wall_at_start_ns = time.time_ns()
+        super().on_start(meta)
+
+    # --- drain thread --------------------------------------------------------------------------------
+    def _log_ns(self, t: float) -> int:
+        if self._offset_ns is None:
+            self._offset_ns = self._wall_at_start_ns - int(t * 1e9)
+        return max(0, self._offset_ns + int(t * 1e9))
+
+    def handle_start(self, meta: dict[str, Any]) -> None:
+        self._writer.add_metadata(RUN_METADATA, {
+            "meta_json": to_json(meta), "dtype_json": dtype_to_json(self.ring.dtype),
+            "wall_at_start_ns": str(self._wall_at_start_ns)})
+
+    def handle_ticks(self, batch: np.ndarray) -> None:
+        """Encode in slices of ``ENCODE_SLICE`` records per channel, yielding the GIL after each (~100 us
+        of pure Python), so a lockstep sim loop or a waking real-time loop never waits long for it."""
+        w = self._writer
+        for start in range(0, len(batch), ENCODE_SLICE):
+            part = batch[start:start + ENCODE_SLICE]
+            log_ns = [self._log_ns(t) for t in part["t"].tolist()]
+            ticks = part["tick"].tolist()
+            for ch, ch_id in zip(TICK_CHANNELS, self._tick_ids, strict=True):
+                for msg, ns, seq in zip(encode_batch(part, ch), log_ns, ticks, strict=True):
+                    w.add_message(ch_id, log_time=ns, data=msg, publish_time=ns, sequence=seq & 0xFFFFFFFF)
+                yield_gil()
+        self.messages_written += len(batch) * len(TICK_CHANNELS)
+
+    def handle_event(self, event: dict[str, Any]) -> None:
+        t = event.get("t")
+        ns = self._log_ns(float(t)) if isinstance(t, int | float) else time.time_ns()
+        ch_id = self._decisions_id if event.get("kind") == "decision" else self._events_id
+        self._writer.add_message(ch_id, log_time=ns, data=to_json(event).encode(), publish_time=ns)
+        self.messages_written += 1
+
+    def handle_idle(self) -> None:
+        now = time.monotonic()
+        if now >= self._next_flush:
+            self._next_flush = now + self._flush_period_s
+            self._writer.flush()  # compresses and writes the chunk: GIL mostly released
+            yield_gil()
+            if self._fsync_period_s is not None and now >= self._next_fsync:
+                self._next_fsync = now + self._fsync_period_s
+                os.fsync(self._file.fileno())
+
+    def handle_close(self) -> None:
+        try:
+            if self.error is None:
+                self._writer.finish()
+        finally:
+            self._file.close()

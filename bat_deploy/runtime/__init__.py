@@ -1,0 +1,1 @@
+"""The loop (one tick: :meth:`Runtime.step`), the task runner and the session that wires a run."""

@@ -1,0 +1,448 @@
+"""The runtime loop: one flat tick for every backend (G1 over DDS, MuJoCo in-process, the DDS simulator).
+
+Timing contract (50 Hz by default; ``control_dt`` from the bundle). :meth:`Runtime.step` runs exactly one
+tick, in order:
+
+1. read the newest state into the preallocated RobotState (never blocks); freshness/finiteness/tilt/limits
+2. operator inputs are polled (remote, keyboard, network) and applied to the state machine; a task
+   selection is taken outside RUN only
+3. the task advances (RUN only): velocity command, motion time step, the controller the schedule wants;
+   a fresh non-zero operator velocity replaces the task's command outside dance segments
+4. BOTH controllers observe and infer, so their histories stay warm whichever is active
+5. the switcher decides with its guards (minimum dwell, stability gate for hand-backs)
+6. safety writes the command for the current mode (PASSIVE, RAMP, HOLD, RUN, DAMP) and the backend sends it
+7. the tick record is handed to non-blocking sinks (telemetry, recorder)
+
+:meth:`Runtime.wait_next` then waits for the next absolute deadline (lockstep simulation: physics advances
+to it); missed deadlines are skipped and counted. :meth:`Runtime.run` is connect + (step, wait) until the
+run ends + close. Nothing in 1-6 allocates, blocks on the network or waits on a sink. Every stage is timed
+(``TickRecord['stage_us']``).
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from bat_deploy.config.bundle import Bundle
+from bat_deploy.config.tasks import Task
+from bat_deploy.core.backend import RobotBackend
+from bat_deploy.core.enums import SLOTS, Mode, Slot
+from bat_deploy.core.snapshot import Stateful
+from bat_deploy.core.state import RobotCommand, RobotState
+from bat_deploy.core.tick_record import STAGES, RunSink, new_tick_record
+from bat_deploy.observations.context import ObsContext
+from bat_deploy.operators.request import OperatorRequest, OperatorSource
+from bat_deploy.policy.controller import Controller
+from bat_deploy.policy.parallel import InferenceWorker
+from bat_deploy.runtime.task_runner import TaskRunner
+from bat_deploy.safety.state_machine import SafetyConfig, StateMachine
+from bat_deploy.switching.gate import GateConfig, OpenGate, StabilityGate
+from bat_deploy.switching.modes import DecisionMode, ScheduleMode
+from bat_deploy.switching.switcher import Switcher, SwitcherConfig
+from robot_configs import MJCF_PATH
+
+_S = {name: i for i, name in enumerate(STAGES)}
+STABLE, AGILE = Slot.STABLE, Slot.AGILE
+
+DWELL_NORM_S = 5.0
+"""Dwell of the active controller that the policy-state feature reads as 1.0 (s)."""
+
+
+@dataclass
+class RunConfig:
+    """Knobs of one run.
+
+    Attributes:
+        max_s: Hard limit on run length (s of the backend clock) after start.
+        end_after_task_s: Keep running this long after the task finished (s).
+        end_after_damp_s: Stop this long after entering DAMP (s).
+        safety: Fault thresholds. gate: Stability-gate thresholds. switcher: The switcher's guards.
+        fall_is_fault: In simulation, a fall (non-foot contact) trips DAMP.
+        parallel_inference: Run the agile tracker's graph on a worker thread while the stable
+            controller's graph runs on the loop's thread (``bat_deploy.policy.parallel``); needs a second
+            free core to pay off. Results are identical either way.
+        inference_timeout_s: A worker that has not finished by then trips ``inference_error`` (latched
+            for the rest of the process: the tracker is no longer run); at least 1 s in lockstep simulation.
+        task_clock: How a dance phrase advances (:data:`bat_deploy.runtime.task_runner.TASK_CLOCKS`).
+    """
+
+    max_s: float = 600.0
+    end_after_task_s: float = 0.5
+    end_after_damp_s: float = 1.0
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    gate: GateConfig = field(default_factory=GateConfig)
+    switcher: SwitcherConfig = field(default_factory=SwitcherConfig)
+    fall_is_fault: bool = True
+    parallel_inference: bool = False
+    inference_timeout_s: float = 0.05
+    task_clock: str = "controller"
+
+
+class Runtime(Stateful):
+    """Wires a backend, a bundle and a task into the loop. See the module docstring for the tick.
+
+    Args:
+        backend: The robot or simulator. bundle: The loaded controller pair. task: What to run.
+        mode: Decision mode of the switcher (default: the task's schedule).
+        operators: Operator sources polled each tick, in priority order.
+        sinks: Non-blocking consumers of the tick records and events.
+        config: Run knobs. mjcf_path: Model for the stability gate's kinematics.
+        on_tick: Called by :meth:`run` after every tick (evaluation hooks; never on the robot path).
+        tasks: Further tasks an operator may select outside RUN, by name.
+    """
+
+    STATE_FIELDS = ("tick", "overruns", "run_t0", "falls", "switches", "stop_reason", "deadline", "damp_since",
+                    "_q_ref", "_n_transitions", "_op_vel", "_inference_failed", "rec", "req", "state", "command",
+                    "ctx", "controllers", "gate", "switcher", "sm", "task", "task_runner", "operators", "backend")
+
+    def __init__(self, backend: RobotBackend, bundle: Bundle, task: Task, *, mode: DecisionMode | None = None,
+                 operators: Sequence[OperatorSource] = (), sinks: Sequence[RunSink] = (),
+                 config: RunConfig | None = None, mjcf_path: str | None = None,
+                 on_tick: Callable[[Runtime], None] | None = None, tasks: Mapping[str, Task] | None = None) -> None:
+        self.backend = backend
+        self.bundle = bundle
+        self.task = task
+        self.cfg = config or RunConfig()
+        self.joints = bundle.robot
+        n = self.joints.num_joints
+        self.dt = bundle.control_dt
+        self.state = RobotState(n)
+        self.command = RobotCommand(n)
+        self.ctx = ObsContext(self.state, self.joints)
+        self.controllers = [
+            Controller(slot, e.spec, e.onnx_path, self.joints, self.ctx, e.kp, e.kd, self.dt,
+                       label=f"{bundle.manifest_path} (controllers.{slot})", policy=e.take_policy())
+            for slot, e in bundle.controllers.items()
+        ]
+        self.clip_frames = bundle.controllers["pi_c"].clip_frames
+        self.gate = StabilityGate(mjcf_path or MJCF_PATH, self.joints, self.dt, self.cfg.gate)
+        sc = self.cfg.switcher
+
+        def ticks(s: float | None) -> int | None:
+            return None if s is None else max(1, round(s / self.dt))
+
+        self.switcher = Switcher(mode or ScheduleMode(), self.gate if sc.gated else OpenGate(),
+                                 min_dwell_ticks=ticks(sc.min_dwell_s) or 1, relax_after_ticks=ticks(sc.relax_after_s),
+                                 force_after_ticks=ticks(sc.force_after_s))
+        self.sm = StateMachine(self.joints, self.cfg.safety, self.dt)
+        self.task_runner = TaskRunner(task, self.dt, self.cfg.task_clock)
+        self.tasks: dict[str, Task] = {task.name: task, **(tasks or {})}
+        self.operators = list(operators)
+        self.sinks = list(sinks)
+        self.req = OperatorRequest()
+        self.rec = new_tick_record(n)
+        self.on_tick = on_tick
+        self.tick = 0
+        self.overruns = 0
+        self.run_t0: float | None = None
+        self.falls: list[tuple[float, str]] = []
+        self.switches: list[tuple[float, str, str]] = []
+        self.stop_reason = ""
+        self.deadline = 0.0
+        self.damp_since: float | None = None
+        self._q_ref = np.full(n, np.nan)
+        outs = self.controllers[AGILE].policy.outputs
+        self._ref_pos = outs["joint_pos"].reshape(-1) if "joint_pos" in outs else None
+        self._ref_vel = outs["joint_vel"].reshape(-1) if "joint_vel" in outs else None
+        self._agile_state = self.controllers[AGILE].state
+        self._n_transitions = 0
+        self._op_vel = np.zeros(3)
+        self._worker: InferenceWorker | None = None
+        self._inference_failed = ""
+        self._infer_timeout = 0.0
+
+    # ------------------------------------------------------------------------------------------------ events
+    def _emit(self, event: dict[str, Any]) -> None:
+        for s in self.sinks:
+            s.on_event(event)
+
+    def _emit_decision(self, t: float) -> None:
+        # One record per decision period (5 Hz) of what the switcher was asked and what it did, with the
+        # inputs of its guards; Omega and the learned signals stay None until a learned mode provides them.
+        sw, g = self.switcher, self.gate
+        self._emit({"t": t, "kind": "decision", "tick": self.tick, "omega": None, "signals": [None, None, None],
+                    "source": sw.mode.name, "choice": SLOTS[sw.last_want], "active": SLOTS[sw.active],
+                    "gated": sw.last_want != sw.active, "waited_s": sw.waited_ticks * self.dt,
+                    "gate": {"open": g.open, "feet_dz_m": g.feet_dz_m, "pelvis_speed": g.pelvis_speed,
+                             "joint_speed_rms": g.joint_speed_rms}})
+
+    def _emit_transitions(self) -> None:
+        sm = self.sm
+        if len(sm.transitions) != self._n_transitions:
+            for tr in sm.transitions[self._n_transitions:]:
+                self._emit({"t": tr[0], "kind": "transition", "from": tr[1], "to": tr[2], "why": tr[3]})
+                if tr[2] == "DAMP":
+                    self._emit({"t": tr[0], "kind": "fault", "fault": sm.reason})
+            self._n_transitions = len(sm.transitions)
+
+    def _switch_to(self, slot: int, t: float) -> None:
+        old, new = self.controllers[1 - slot], self.controllers[slot]
+        old.deactivate()
+        new.activate()
+        self.ctx.selection[:] = (1.0, 0.0) if slot == STABLE else (0.0, 1.0)
+        self.switches.append((t, old.name, new.name))
+        self._emit({"t": t, "kind": "switch", "from": old.name, "to": new.name, "why": self.switcher.last_reason,
+                    "gate": {"feet_dz_m": self.gate.feet_dz_m, "pelvis_speed": self.gate.pelvis_speed,
+                             "joint_speed_rms": self.gate.joint_speed_rms}})
+
+    def _capture_reference(self) -> None:
+        # The tracker's outputs still hold the previous tick's reference (the frame the robot should be
+        # at now); keep it for the record and the motion context before this tick's inference.
+        if self._ref_pos is not None:
+            self._q_ref[:] = self._ref_pos
+            m = self.ctx.motion
+            m.joint_pos[:] = self._ref_pos
+            if self._ref_vel is not None:
+                if self._agile_state.holding:
+                    m.joint_vel.fill(0.0)
+                else:
+                    m.joint_vel[:] = self._ref_vel
+            m.valid = True
+
+    def _select_task(self, name: str, t: float) -> None:
+        # Outside RUN only: the task the next run will execute. A selection never starts anything.
+        task = self.tasks.get(name)
+        if task is None:
+            why = f"unknown task {name!r}; selectable: {', '.join(sorted(self.tasks))}"
+        elif self.sm.mode == Mode.RUN:
+            why = "a task can only be selected outside RUN (stop first)"
+        else:
+            why = ""
+            self.task = task
+            self.task_runner = TaskRunner(task, self.dt, self.cfg.task_clock)
+        self._emit({"t": t, "kind": "task", "name": name, "accepted": not why, "reason": why})
+
+    # ------------------------------------------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        """Connect the backend, announce the run to the sinks, prime both controllers and activate the
+        backend. Nothing moves: the state machine is in PASSIVE until an operator's start."""
+        be = self.backend
+        be.connect()
+        meta = {"bundle": self.bundle.name, "robot": self.joints.robot, "task": self.task.name,
+                "backend": be.name, "control_dt": self.dt, "joint_names": list(self.joints.names),
+                "mode": self.switcher.mode.name}
+        for s in self.sinks:
+            s.on_start(meta)
+        be.read(self.state)
+        self.ctx.update()
+        for c in self.controllers:
+            if c.is_motion:
+                c.set_time_step(self.task_runner.frame)
+            c.prime()
+        self.controllers[STABLE].activate()
+        be.activate()
+        if self.cfg.parallel_inference:
+            self._worker = InferenceWorker(self.controllers[AGILE].infer, name="infer-pi_c")
+        # lockstep simulation has no deadline: a worker starved by a loaded machine is not a fault there
+        self._infer_timeout = (self.cfg.inference_timeout_s if be.realtime
+                               else max(1.0, self.cfg.inference_timeout_s))
+        self.deadline = be.clock.now()
+
+    def close(self) -> None:
+        """Close the backend (a robot backend damps first), then the sinks, the operators and the worker."""
+        try:
+            self.backend.close()
+        finally:
+            for s in self.sinks:
+                s.close()
+            for op in self.operators:
+                op.close()
+            if self._worker is not None:
+                self._worker.close()
+                self._worker = None
+
+    def run(self) -> None:
+        """Connect, tick until the task ends, a DAMP settles, or ``max_s``; always close the backend and
+        the sinks (also on Ctrl-C and exceptions)."""
+        try:
+            self.start()
+            gc.collect()
+            gc.freeze()  # start-up objects leave the collector's view: no gen-2 pauses in the loop
+            t_start = self.backend.clock.now()
+            while True:
+                reason = self.step()
+                if self.on_tick is not None:
+                    self.on_tick(self)
+                if reason:
+                    self.stop_reason = reason
+                    return
+                if float(self.rec["t"]) - t_start >= self.cfg.max_s:
+                    self.stop_reason = f"time limit {self.cfg.max_s:.0f} s"
+                    return
+                self.wait_next()
+        except KeyboardInterrupt:
+            self.stop_reason = "interrupted (Ctrl-C)"
+            self.command.set_damping(self.cfg.safety.damp_kd, self.state.q)
+            self.backend.write(self.command)
+            raise
+        finally:
+            self.close()
+
+    def wait_next(self) -> None:
+        """Wait for the next absolute deadline (lockstep simulation: physics advances to it); on a wall
+        clock, missed deadlines are skipped and counted (``overruns``)."""
+        be, clock = self.backend, self.backend.clock
+        self.deadline += self.dt
+        now = clock.now()
+        late = now > self.deadline
+        self.sm.note_overrun(late and be.realtime, now)
+        if late and be.realtime:
+            missed = int((now - self.deadline) / self.dt) + 1
+            self.overruns += missed
+            self.deadline += missed * self.dt
+        clock.wait_until(self.deadline)
+
+    # ------------------------------------------------------------------------------------------------ the tick
+    def step(self) -> str:
+        """Run exactly one tick (read -> operators -> task -> both controllers -> switcher -> safety ->
+        write -> sinks). Returns why the run should end now ("" to go on): a settled DAMP or the task
+        complete. Never waits for the next deadline (:meth:`wait_next`)."""
+        be, sm, rec = self.backend, self.sm, self.rec
+        pd, pc = self.controllers
+        stage = rec["stage_us"]
+        perf = time.perf_counter_ns
+        vel = self.ctx.command.vel
+
+        t0 = perf()
+        fresh = be.read(self.state)
+        t = be.clock.now()
+        sm.check_state(fresh, self.state, t, "" if fresh else be.fault)
+        if (self.cfg.fall_is_fault and self.state.sim.valid and self.state.sim.non_foot_contact
+                and sm.mode != Mode.PASSIVE):
+            if not self.falls or sm.mode != Mode.DAMP:
+                self.falls.append((t, "non-foot contact with the floor"))
+            sm.trip("fall_detected", t, "non-foot contact with the floor")
+        self.ctx.update()
+        req = self.req
+        for op in self.operators:
+            op.poll(self.state, sm.mode, t, req)
+        was_run = sm.mode == Mode.RUN
+        sm.handle(req, self.state, t)
+        if req.task is not None:
+            self._select_task(req.task, t)
+        op_vel_on = req.cmd_vel_active
+        if op_vel_on:
+            self._op_vel[:] = req.cmd_vel
+        req.clear()
+        if sm.mode == Mode.RUN and not was_run:
+            self.run_t0 = t
+        t1 = perf()
+
+        desired = STABLE
+        if sm.mode == Mode.RUN:
+            desired = self.task_runner.step(t - self.run_t0, self.switcher.active == AGILE, vel)
+            if op_vel_on and desired == STABLE and self.task_runner.segment.frames is None:
+                vel[:] = self._op_vel  # an operator's velocity overrides the task's stand/walk command
+            self.ctx.command.stand = 1.0 if vel[0] == 0.0 and vel[1] == 0.0 and vel[2] == 0.0 else 0.0
+        pc.set_time_step(self.task_runner.frame)
+        t2 = perf()
+
+        # both controllers; with a worker the tracker's graph runs there while pi_D's runs here
+        worker = self._worker
+        pd.observe()
+        t3 = perf()
+        if worker is not None:
+            pc.observe()
+            self._capture_reference()
+            t4 = perf()
+            worker.submit()
+            pd.infer()
+            t5 = perf()
+            if not worker.wait(self._infer_timeout):
+                err = worker.error
+                self._inference_failed = f"pi_c inference failed: {err!r}" if err else "pi_c inference timed out"
+                self._worker = None
+            t6 = perf()
+            obs_d, obs_c, infer_d, infer_c = t3 - t2, t4 - t3, t5 - t4, worker.busy_us * 1e3
+        else:
+            pd.infer()
+            t4 = perf()
+            if not self._inference_failed:
+                pc.observe()
+                self._capture_reference()
+            t5 = perf()
+            if not self._inference_failed:
+                pc.infer()
+            t6 = perf()
+            obs_d, infer_d, obs_c, infer_c = t3 - t2, t4 - t3, t5 - t4, t6 - t5
+        if self._inference_failed and sm.mode not in (Mode.PASSIVE, Mode.DAMP):
+            sm.trip("inference_error", t, self._inference_failed)
+
+        if self.switcher.active == AGILE:  # the gate only guards hand-backs to the stable controller
+            self.gate.update(self.state)
+        if sm.mode == Mode.RUN:
+            new = self.switcher.step(desired)
+            if new is not None:
+                self._switch_to(new, t)
+            if self.tick % self.cfg.switcher.decision_period_ticks == 0:
+                self._emit_decision(t)
+        active = self.controllers[self.switcher.active]
+        ps = self.ctx.policy_state
+        self.ctx.executed_action[:] = active.decoder.full
+        ps[0] = min(1.0, self.switcher.dwell_ticks * self.dt / DWELL_NORM_S)
+        ps[1] = 1.0 if self.gate.open else 0.0
+        ps[2] = self.task_runner.progress
+        t7 = perf()
+
+        sm.command(self.state, active.q_target, active.kp, active.kd, self.command, t)
+        t8 = perf()
+        be.write(self.command)
+        t9 = perf()
+        for name, ns in (("read", t1 - t0), ("task", t2 - t1), ("obs_d", obs_d), ("infer_d", infer_d),
+                         ("obs_c", obs_c), ("infer_c", infer_c), ("switch", t7 - t6), ("safety", t8 - t7),
+                         ("write", t9 - t8), ("total", t9 - t0)):
+            stage[_S[name]] = ns * 1e-3
+
+        self._fill_record(t)
+        for s in self.sinks:
+            s.on_tick(rec)
+        self._emit_transitions()
+        self.tick += 1
+        return self._end_reason(t)
+
+    def _end_reason(self, t: float) -> str:
+        sm = self.sm
+        if sm.mode == Mode.DAMP:
+            self.damp_since = t if self.damp_since is None else self.damp_since
+            if t - self.damp_since >= self.cfg.end_after_damp_s:
+                return f"DAMP: {sm.reason}"
+        if self.task_runner.done and self.switcher.active == STABLE:
+            end = self.task_runner.seg_end_s[-1] + (self.run_t0 or 0.0)
+            if t - end >= self.cfg.end_after_task_s:
+                return "task complete"
+        return ""
+
+    def _fill_record(self, t: float) -> None:
+        rec, st = self.rec, self.state
+        rec["t"] = t
+        rec["tick"] = self.tick
+        rec["robot_tick"] = st.tick
+        rec["mode"] = self.sm.mode
+        rec["active"] = self.switcher.active
+        rec["segment"] = self.task_runner.index if self.sm.mode == Mode.RUN else -1
+        rec["q"] = st.q
+        rec["dq"] = st.dq
+        rec["q_target"] = self.command.q_target
+        if self.sm.mode == Mode.RUN and self.switcher.active == AGILE and self._ref_pos is not None:
+            rec["q_ref"] = self._q_ref
+        else:
+            rec["q_ref"] = self.joints.default_pose
+        rec["action_d"] = self.controllers[STABLE].decoder.full
+        rec["action_c"] = self.controllers[AGILE].decoder.full
+        rec["imu_quat_wxyz"] = st.imu_quat_wxyz
+        rec["gyro"] = st.gyro
+        rec["base_pos_w"] = st.sim.base_pos_w if st.sim.valid else np.nan
+        rec["cmd_vel"] = self.ctx.command.vel
+        rec["omega"] = np.nan
+        rec["signals"] = np.nan
+        rec["overruns"] = self.overruns
+        rec["fault"] = self.sm.fault
+
+
+__all__ = ["DWELL_NORM_S", "RunConfig", "Runtime"]

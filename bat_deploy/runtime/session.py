@@ -1,0 +1,143 @@
+"""One run from the command line: build the runtime around a backend, run it with a progress bar,
+record it, and summarise it into a run folder.
+
+The same function serves ``--sim mujoco`` and ``--robot g1``; only the backend and the operator sources
+differ (a scripted start in unattended simulation; remote, keyboard and network on the robot).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from bat_deploy.analysis.summary import RunFacts, build_summary, plot_timeline, write_summary
+from bat_deploy.config.bundle import Bundle
+from bat_deploy.config.tasks import Task
+from bat_deploy.core.backend import RobotBackend
+from bat_deploy.core.tick_record import RunSink
+from bat_deploy.io.trace import TraceSink
+from bat_deploy.operators.request import OperatorSource
+from bat_deploy.runtime.loop import RunConfig, Runtime
+from bat_deploy.safety.state_machine import RUN
+from bat_deploy.switching.modes import DecisionMode
+
+
+@dataclass
+class SessionOptions:
+    """Where and how to run.
+
+    Attributes:
+        run_root: Parent folder of run folders.
+        label: Suffix of the run folder name (e.g. ``sim`` or ``g1``).
+        record: Write an MCAP record of every tick.
+        progress: Show a progress bar.
+        summary_path: Also write the summary JSON here.
+        max_s: Hard limit on the run (s of the backend clock).
+    """
+
+    run_root: Path = Path("runs")
+    label: str = "sim"
+    record: bool = True
+    progress: bool = True
+    summary_path: Path | None = None
+    max_s: float | None = None
+
+
+def new_run_dir(root: Path, label: str) -> Path:
+    """A fresh ``<root>/<UTC yyyymmdd-hhmmss>_<label>`` folder (suffixed when it exists)."""
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    path = root / f"{stamp}_{label}"
+    k = 1
+    while path.exists():
+        k += 1
+        path = root / f"{stamp}_{label}-{k}"
+    path.mkdir(parents=True)
+    return path
+
+
+def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Sequence[OperatorSource],
+                opts: SessionOptions, mode: DecisionMode | None = None, extra_sinks: Sequence[RunSink] = (),
+                config: RunConfig | None = None, mjcf_path: str | None = None,
+                tasks: dict[str, Task] | None = None) -> dict[str, Any]:
+    """Run one session and return its summary (also written to ``<run_dir>/summary.json``).
+
+    ``tasks`` are the tasks an operator may select by name before RUN (``task`` runs unless another is
+    selected); the summary describes the task that ran."""
+    cfg = replace(config or RunConfig(), max_s=opts.max_s if opts.max_s is not None else task.duration_s + 30.0)
+    run_dir = new_run_dir(opts.run_root, opts.label)
+    trace = TraceSink(bundle.robot.num_joints, int(cfg.max_s / bundle.control_dt) + 10)
+    sinks: list[RunSink] = [trace, *extra_sinks]
+    if opts.record:
+        from bat_deploy.io.recording.mcap_recorder import McapRecorder
+
+        recorder = McapRecorder(run_dir / "run.mcap", bundle.robot.num_joints)
+        sinks.append(recorder)
+        for op in operators:  # operator sources that take commands over the network record their acks
+            record_to = getattr(op, "record_to", None)
+            if record_to is not None:
+                record_to(recorder)
+    progress_hook = None
+    progress_ctx = None
+    if opts.progress:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        progress_ctx = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                                TextColumn("{task.fields[info]}"), TimeElapsedColumn(), transient=False)
+        bar = progress_ctx.add_task("waiting for start", total=task.duration_s, info="")
+
+        def progress_hook(rt: Runtime) -> None:
+            if rt.tick % 25:
+                return
+            if rt.sm.mode == RUN and rt.run_t0 is not None:
+                seg = rt.task_runner.segment
+                dur = rt.task.duration_s
+                progress_ctx.update(bar, total=dur, completed=min(dur, float(rt.rec["t"]) - rt.run_t0),
+                                    description=f"RUN {seg.name}",
+                                    info=f"{rt.controllers[rt.switcher.active].name}  switches {len(rt.switches)}")
+            else:
+                progress_ctx.update(bar, description=rt.sm.mode_name, info=rt.sm.reason)
+
+    rt = Runtime(backend, bundle, task, mode=mode, operators=operators, sinks=sinks, config=cfg,
+                 mjcf_path=mjcf_path, on_tick=progress_hook, tasks=tasks)
+    wall0 = time.perf_counter()
+    interrupted = False
+    try:
+        if progress_ctx is not None:
+            progress_ctx.start()
+        rt.run()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if progress_ctx is not None:
+            progress_ctx.stop()
+    wall = time.perf_counter() - wall0
+    rows = trace.data
+    task = rt.task  # an operator may have selected another one
+    sim_s = float(rows["t"][-1] - rows["t"][0]) if rows.size else 0.0
+    facts = RunFacts(task=task, stop_reason=rt.stop_reason or ("interrupted" if interrupted else ""),
+                     falls=rt.falls, switches=rt.switches, wall_s=wall, sim_s=sim_s, backend=backend.name,
+                     frames_done=_frames_done(rt, task))
+    summary = build_summary(rows, facts, bundle.control_dt, run_dir)
+    summary["overruns"] = rt.overruns
+    summary["recorded"] = opts.record
+    summary["bundle"] = bundle.name
+    write_summary(summary, run_dir / "summary.json")
+    if opts.summary_path is not None:
+        write_summary(summary, Path(opts.summary_path))
+    plot_timeline(rows, task, run_dir / "timeline.png")
+    if interrupted:
+        raise KeyboardInterrupt
+    return summary
+
+
+def _frames_done(rt: Runtime, task: Task) -> list[bool]:
+    tr = rt.task_runner
+    done = []
+    for i, s in enumerate(task.segments):
+        finished = i < tr.index or (i == tr.index and tr.done)
+        done.append(bool(s.frames is not None and finished))
+    return done

@@ -1,0 +1,1 @@
+"""The operator state machine (PASSIVE -> RAMP -> HOLD -> RUN -> DAMP) and the fault checks that latch DAMP."""

@@ -1,0 +1,23 @@
+"""`bat-deploy bench --only sim`: the real-time factor of the default task next to the physics-only ceiling
+measured in the same run, inline and with parallel inference (figures only; no timing assertions)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from bat_deploy.apps.bench import main_bench
+from bat_deploy.core.tick_record import STAGES
+
+
+def test_bench_sim_writes_rtf_next_to_its_ceiling(tmp_path: Path) -> None:
+    out = tmp_path / "bench.json"
+    assert main_bench(["--only", "sim", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["task_ok"] and doc["parallel_inference"]["task_ok"]  # the benchmarked run is the real demo
+    assert doc["sim_rtf"] > 0 and doc["physics_rtf"] > 0
+    assert abs(doc["sim_over_physics"] - doc["sim_rtf"] / doc["physics_rtf"]) < 0.01
+    assert 45 < doc["sim_s"] < 60  # the whole ~49 s default task ran
+    assert set(doc["tick_us"]) == set(STAGES)
+    par = doc["parallel_inference"]
+    assert abs(par["speedup"] - par["sim_rtf"] / doc["sim_rtf"]) < 0.01

@@ -1,0 +1,37 @@
+"""The hot loop keeps no memory per tick: over 400 ticks of walking and dancing with both controllers
+running, traced allocations that survive are bounded by a few KB (Python's transient floats aside)."""
+
+from __future__ import annotations
+
+import tracemalloc
+
+from bat_deploy.config.bundle import load_bundle
+from bat_deploy.config.tasks import parse_task
+from bat_deploy.operators.scripted import ScriptedOperator
+from bat_deploy.runtime.loop import RunConfig, Runtime
+from sim2sim.mujoco_backend import MujocoBackend
+from sim2sim.physics import ElasticBand
+
+
+def test_loop_memory_flat_over_400_ticks():
+    bundle = load_bundle()
+    task = parse_task({"segments": [{"kind": "walk", "duration_s": 6, "vx": 0.4},
+                                    {"kind": "dance", "frames": [0, 300]}, {"kind": "stand", "duration_s": 3}]},
+                      "<t>", 0.02, 6574)
+    be = MujocoBackend(elastic_band=ElasticBand())
+    snaps = {}
+
+    def on_tick(rt):
+        if rt.tick == 300:
+            tracemalloc.start()
+            snaps["a"] = tracemalloc.take_snapshot()
+        elif rt.tick == 700:
+            snaps["b"] = tracemalloc.take_snapshot()
+            tracemalloc.stop()
+
+    rt = Runtime(be, bundle, task, operators=[ScriptedOperator(on_run=be.release_elastic_band)],
+                 config=RunConfig(max_s=30), on_tick=on_tick)
+    rt.run()
+    assert rt.switches, "the window covers a switch into the dance tracker"
+    growth = sum(s.size_diff for s in snaps["b"].compare_to(snaps["a"], "lineno") if s.size_diff > 0)
+    assert growth < 8192, f"loop kept {growth} B over 400 ticks"

@@ -1,0 +1,131 @@
+"""bat-eval end to end on a tiny suite, suite files (validation with clear errors, the built-in splits),
+and the heuristic decision mode."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from bat_deploy.core.errors import ConfigError
+from sim2sim.eval.cli import main
+from sim2sim.eval.modes import HeuristicMode
+from sim2sim.eval.reference import ClipReference
+from sim2sim.eval.suite import SUITE_SCHEMA, generate_suites, load_suite, parse_suite
+
+TINY = {"schema": SUITE_SCHEMA, "name": "tiny", "split": "custom", "clock": "time",
+        "sequences": [{"name": "tiny-0", "segments": [{"kind": "stand", "duration_s": 0.6},
+                                                      {"kind": "walk", "duration_s": 1.5, "vx": 0.5},
+                                                      {"kind": "dance", "frames": [0, 60]},
+                                                      {"kind": "stand", "duration_s": 0.6}],
+                       "pushes": [{"segment": 1, "after_s": 0.5, "force_n": [100, 0, 0]}]}]}
+
+
+def test_bat_eval_writes_the_paper_tables_as_json_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    suite = tmp_path / "tiny.yaml"
+    suite.write_text(yaml.safe_dump(TINY))
+    out = tmp_path / "r.json"
+    rc = main(["--suite", str(suite), "--modes", "fixed_d,schedule", "--json", str(out), "--workers", "1",
+               "--plots", str(tmp_path / "plots"), "--markdown", str(tmp_path / "tables.md")])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    for mode in ("fixed_d", "schedule"):
+        m = doc["modes"][mode]
+        assert {"success_rate", "mean_reward", "switches", "n"} <= set(m)
+        assert m["n"] == 1 and m["pushes_total"] == 1
+    assert doc["modes"]["fixed_d"]["switches"] == 0
+    assert doc["modes"]["schedule"]["switches"] >= 1          # into the dance (and back when the gate opens)
+    assert doc["modes"]["fixed_d"]["err_all"] > doc["modes"]["schedule"]["err_all"]   # pi_D cannot dance
+    assert (tmp_path / "plots" / "tiny_success.png").stat().st_size > 1000
+    assert (tmp_path / "plots" / "tiny_timelines.png").stat().st_size > 1000
+    text = capsys.readouterr().out
+    assert "Succ." in text and "Jerkiness" in text
+    md = (tmp_path / "tables.md").read_text()
+    assert "| Method | Switch | Reward | Succ. |" in md and "| Schedule |" in md
+
+
+def test_bad_mode_and_bad_suite_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["--suite", "heldout", "--modes", "fixed_d,bogus", "--limit", "1"]) == 2
+    assert "--modes" in capsys.readouterr().err
+    bad = dict(TINY, sequences=[dict(TINY["sequences"][0], pushes=[{"segment": 9, "after_s": 0.5,
+                                                                     "force_n": [100, 0, 0]}])])
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    assert main(["--suite", str(path), "--modes", "fixed_d"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.yaml" in err and "sequences[0].pushes[0].segment" in err and "[0, 3]" in err
+
+
+@pytest.mark.parametrize(("patch", "field"), [
+    ({"clock": "wall"}, "clock"),
+    ({"success": {"dance_err": 1}}, "success"),
+    ({"sequences": [{"name": "x", "segments": [{"kind": "fly"}]}]}, "sequences[0].segments[0].kind"),
+    ({"sequences": [{"name": "x", "segments": [{"kind": "stand", "duration_s": 1}],
+                     "sensor": {"latency_ticks": -1}}]}, "sequences[0].sensor.latency_ticks"),
+])
+def test_suite_errors_name_the_field(patch: dict, field: str) -> None:
+    with pytest.raises(ConfigError) as exc:
+        parse_suite({**TINY, **patch}, "s.yaml")
+    assert exc.value.field == field
+
+
+def test_builtin_splits_hold_unseen_transitions() -> None:
+    train, held = load_suite("train", 0.02, 6574), load_suite("heldout", 0.02, 6574)
+    assert len(held.sequences) >= 30 and held.split == "heldout"
+    n_push = sum(len(s.pushes) for s in held.sequences)
+    forces = [max(abs(f) for f in p.force_n) for s in held.sequences for p in s.pushes]
+    assert n_push >= 30 and min(forces) >= 100 and max(forces) <= 500
+    # direct walk -> dance transitions exist (the switch lands wherever the gait is: single support)
+    assert any(a.kind == "walk" and b.kind == "dance" for s in held.sequences
+               for a, b in zip(s.task.segments, s.task.segments[1:], strict=False))
+    # the files are what the generator makes (seeded, reproducible), and held-out transitions are unseen
+    gen_train, gen_held = generate_suites(0)
+    assert [s["name"] for s in gen_held["sequences"]] == [s.name for s in held.sequences]
+
+    def transitions(doc: dict) -> set:
+        """(item, direct?, item) pairs; an item is a dance phrase (by frames) or any walk."""
+        out = set()
+        for s in doc["sequences"]:
+            prev, direct = None, True
+            for g in s["segments"][1:-1]:
+                if g["kind"] == "stand":
+                    direct = False
+                    continue
+                item = ("dance", tuple(g["frames"])) if g["kind"] == "dance" else ("walk",)
+                if prev is not None:
+                    out.add((prev, direct, item))
+                prev, direct = item, True
+        return out
+
+    held_t, train_t = transitions(gen_held), transitions(gen_train)
+    assert len(held_t) >= 30 and not held_t & train_t
+    assert len(train.sequences) == len(gen_train["sequences"])
+
+
+def test_heuristic_follows_the_reference_dynamics() -> None:
+    n, F = 29, 200
+    speed = np.r_[np.full(100, 20.0), np.full(100, 1.0)]          # dynamic first half, calm second half
+    clip = ClipReference(np.zeros((F, n)), np.zeros((F, n)), np.zeros((F, 3)), np.zeros(F), np.zeros((F, 3)),
+                         speed, 0.02)
+
+    class Seg:
+        frames = (0, F)
+
+    class TR:
+        done, segment, frame = False, Seg(), 10.0
+
+    class RT:
+        task_runner = TR()
+
+    h = HeuristicMode(clip)
+    h.bind(RT())
+    assert h.propose(0, 0) == 1                 # dynamic reference ahead: the tracker
+    RT.task_runner.frame = 150.0
+    assert h.propose(0, 1) == 0                 # calm for the whole look-ahead: hand back
+    RT.task_runner.frame = 90.0
+    assert h.propose(0, 1) == 1                 # calm now but dynamic within the look-ahead: keep it
+    Seg.frames = None
+    assert h.propose(1, 1) == 0                 # walking / standing: the stable controller
