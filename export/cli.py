@@ -7,6 +7,7 @@ failed (the ONNX graph does not reproduce the torch model; nothing written).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -153,10 +154,23 @@ def _switcher(a: argparse.Namespace) -> int:
     return 0
 
 
+def check_out_dir(out: Path) -> None:
+    """``--out`` must be a folder this user can write (created when absent), not a file or a system folder."""
+    resolved = out.resolve()
+    if resolved.exists() and not resolved.is_dir():
+        raise ConfigError(out, "--out", "is an existing file; expected a bundle folder (new or to extend)")
+    if any(resolved == Path(p) or resolved.is_relative_to(p) for p in ("/proc", "/sys", "/dev")):
+        raise ConfigError(out, "--out", "is inside a system folder; expected a bundle folder of your own")
+    parent = next((d for d in (resolved, *resolved.parents) if d.exists()), Path("/"))
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(out, "--out", f"cannot be created ({parent} is not writable); expected a writable folder")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``bat-export``."""
     a = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
+        check_out_dir(a.out)
         if a.command == "controller":
             return _controller(a)
         if a.command == "switcher":
@@ -177,6 +191,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BatDeployError as exc:
         print(f"bat-export: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except OSError as exc:  # the disk filled up, a folder vanished: say so, without a traceback
+        print(f"bat-export: error: {a.out}, field '--out': writing failed ({exc.strerror or exc}); nothing usable "
+              "was written", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -15,7 +15,9 @@ from typing import Any
 
 import torch
 
-from bat_deploy.config.bundle import MANIFEST_NAME, check_layout, load_bundle, load_controller
+from bat_deploy.config.bundle import load_bundle, load_controller
+from bat_deploy.config.bundle_checks import check_layout
+from bat_deploy.config.bundle_files import MANIFEST_NAME
 from bat_deploy.core.errors import BatDeployError, ConfigError
 from bat_deploy.core.spec import load_yaml
 from export.manifest import commit_bundle, file_ref, load_spec, read_gains

@@ -23,15 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from bat_deploy.config.bundle import (
-    DEFAULT_MANIFEST,
-    MANIFEST_NAME,
-    check_layout,
-    load_bundle,
-    load_controller,
-    measure_clip_frames,
-    resolve_file,
-)
+from bat_deploy.config.bundle import load_bundle, load_controller
+from bat_deploy.config.bundle_checks import check_layout, measure_clip_frames
+from bat_deploy.config.bundle_files import DEFAULT_MANIFEST, MANIFEST_NAME, resolve_file
 from bat_deploy.config.contract import read_contract, verify_contract
 from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.joints import JointTable

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from bat_deploy.config.bundle import BUNDLE_SCHEMA, MANIFEST_NAME, sha256_of
+from bat_deploy.config.bundle import BUNDLE_SCHEMA
+from bat_deploy.config.bundle_files import MANIFEST_NAME, sha256_of
 from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.spec import SPECS_DIR, ControllerSpec, load_yaml, parse_controller_spec
 from export import EXPORTER

@@ -18,7 +18,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from bat_deploy.config.bundle import MANIFEST_NAME, check_layout, load_switcher
+from bat_deploy.config.bundle import load_switcher
+from bat_deploy.config.bundle_checks import check_layout
+from bat_deploy.config.bundle_files import MANIFEST_NAME
 from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.spec import ControllerSpec
 from bat_deploy.switching.fusion import FusionCalibration

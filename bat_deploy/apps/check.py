@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from bat_deploy.config.check import FAIL, OK, WARN, check_bundle
+from bat_deploy.config.bundle_checks import FAIL, OK, WARN, check_bundle
 from robot_configs import get_robot
 
 

@@ -122,7 +122,7 @@ def run_main(args: argparse.Namespace) -> int:
     from bat_deploy.runtime.session import SessionOptions, run_session
     from bat_deploy.switching.modes import make_mode
 
-    bundle = load_bundle(args.bundle)
+    bundle = load_bundle(args.bundle, target_robot=args.robot)
     clip = bundle.controllers["pi_c"].clip_frames
     # On the robot nothing walks or dances by itself unless a task says so: the default there is to stand
     # and be steered by the remote's sticks. The simulation default is the demo.
@@ -147,9 +147,6 @@ def run_main(args: argparse.Namespace) -> int:
         backend, operators = _sim_backend_and_operators(args, bundle)
     else:
         from bat_deploy.apps.robot_session import robot_backend_and_operators
-        from bat_deploy.config.bundle import require_robot_sensors
-
-        require_robot_sensors(bundle)
         backend, operators = robot_backend_and_operators(args, bundle)
     stack = OperatorStack(op_opts, bundle.robot.num_joints, [t.name for t in tasks], clock=backend.clock.now)
     try:

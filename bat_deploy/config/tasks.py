@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.schema import Field, Schema
 from bat_deploy.core.spec import load_yaml
 
 TASK_SCHEMA = "bat-deploy/task@1"
@@ -30,6 +31,45 @@ ROBOT_TASK = Path(__file__).resolve().parents[1] / "data" / "robot_task.yaml"
 """The default on the real robot: stand in place, steered by the operator (nothing moves by itself)."""
 BUILTIN_TASKS = {"demo": DEFAULT_TASK, "stand": ROBOT_TASK}
 """Task names ``--task`` accepts besides files."""
+MAX_TASK_S = 24 * 3600.0
+"""Longest task (s): a day of standing is plenty; longer is a typo."""
+MAX_SEGMENTS = 1000
+"""Most segments in one task."""
+
+_KIND = "stand, walk or dance"
+_NAME = Field("string", "Label shown in the summary and the report (default: kind + index).")
+_DURATION = Field("number", "Length of the segment (s).", required=True, minimum=0.02, maximum=3600.0)
+
+
+def _vel(doc: str) -> Field:
+    return Field("number", doc, default=0.0, minimum=-1.0, maximum=1.0)
+
+
+SEGMENT = Schema("task segment", variant_key="kind", variants={
+    "stand": Schema("stand segment", {"kind": Field("string", f"Segment kind: {_KIND}.", required=True,
+                                                    enum=("stand",)),
+                                      "name": _NAME, "duration_s": _DURATION}),
+    "walk": Schema("walk segment", {"kind": Field("string", f"Segment kind: {_KIND}.", required=True, enum=("walk",)),
+                                    "name": _NAME, "duration_s": _DURATION,
+                                    "vx": _vel("Forward velocity, pelvis heading frame (m/s)."),
+                                    "vy": _vel("Lateral velocity, pelvis heading frame (m/s, left positive)."),
+                                    "yaw_rate": _vel("Yaw rate (rad/s, counter-clockwise positive).")}),
+    "dance": Schema("dance segment", {"kind": Field("string", f"Segment kind: {_KIND}.", required=True,
+                                                    enum=("dance",)),
+                                      "name": _NAME,
+                                      "frames": Field("array", "Clip frame range [start, end) at the control rate.",
+                                                      required=True, min_items=2, max_items=2,
+                                                      items=Field("integer", "Clip frame.", minimum=0))}),
+})
+"""One segment of a task (tagged by ``kind``)."""
+
+TASK = Schema("task", {
+    "schema": Field("string", "File format tag.", enum=(TASK_SCHEMA,), default=TASK_SCHEMA),
+    "name": Field("string", "Task name (default: the file name)."),
+    "segments": Field("array", "Segments, run back to back from RUN.", required=True, min_items=1,
+                      max_items=MAX_SEGMENTS, items=SEGMENT),
+})
+"""A task file (``bat-deploy/task@1``); ``docs/schemas/task.schema.json`` is generated from it."""
 
 
 @dataclass(frozen=True)
@@ -66,57 +106,35 @@ class Task:
         return self.starts_s[-1] + self.segments[-1].duration_s if self.segments else 0.0
 
 
-def _number(seg: dict, key: str, default: float, src: str, where: str, lo: float, hi: float) -> float:
-    v = seg.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
-        raise ConfigError(src, f"{where}.{key}", f"is {v!r}; expected a number in [{lo}, {hi}]")
-    return float(v)
-
-
 def parse_task(doc: object, src: str | Path, control_dt: float = 0.02, clip_frames: int | None = None) -> Task:
-    """Validate a task mapping into a Task. ``clip_frames`` bounds dance frame ranges when known."""
+    """Validate a task mapping into a Task (schema :data:`TASK`). ``clip_frames`` bounds dance frame ranges
+    when known."""
     src = str(src)
-    if not isinstance(doc, dict):
-        raise ConfigError(src, "", f"is {type(doc).__name__}; expected a mapping with 'segments'")
-    if doc.get("schema", TASK_SCHEMA) != TASK_SCHEMA:
-        raise ConfigError(src, "schema", f"is {doc.get('schema')!r}; expected {TASK_SCHEMA!r}")
-    raw = doc.get("segments")
-    if not isinstance(raw, list) or not raw:
-        raise ConfigError(src, "segments", f"is {raw!r}; expected a non-empty list of segments")
+    TASK.validate(doc, src)
+    assert isinstance(doc, dict)
     segs: list[Segment] = []
     starts: list[float] = []
     t = 0.0
-    for i, seg in enumerate(raw):
+    for i, seg in enumerate(doc["segments"]):
         where = f"segments[{i}]"
-        if not isinstance(seg, dict):
-            raise ConfigError(src, where, f"is {seg!r}; expected a mapping with 'kind'")
-        kind = seg.get("kind")
-        if kind not in SEGMENT_KINDS:
-            raise ConfigError(src, f"{where}.kind", f"is {kind!r}; expected one of {', '.join(SEGMENT_KINDS)}")
-        allowed = {"kind", "name", "duration_s", "vx", "vy", "yaw_rate", "frames"}
-        unknown = set(seg) - allowed
-        if unknown:
-            raise ConfigError(src, where, f"has unknown keys {sorted(unknown)}; expected some of {sorted(allowed)}")
+        kind = seg["kind"]
         name = str(seg.get("name", f"{kind}{i}"))
         if kind == "dance":
-            fr = seg.get("frames")
-            if (not isinstance(fr, list) or len(fr) != 2 or not all(isinstance(x, int) and not isinstance(x, bool)
-                                                                     for x in fr) or not 0 <= fr[0] < fr[1]):
+            fr = seg["frames"]
+            if not fr[0] < fr[1]:
                 raise ConfigError(src, f"{where}.frames", f"is {fr!r}; expected [start, end] clip frames with "
                                                           "0 <= start < end")
             if clip_frames is not None and fr[1] > clip_frames:
                 raise ConfigError(src, f"{where}.frames", f"ends at frame {fr[1]}; the clip has {clip_frames} frames")
-            dur = (fr[1] - fr[0]) * control_dt
-            segs.append(Segment(kind, name, dur, frames=(fr[0], fr[1])))
+            segs.append(Segment(kind, name, (fr[1] - fr[0]) * control_dt, frames=(fr[0], fr[1])))
         else:
-            dur = _number(seg, "duration_s", -1.0, src, where, 0.02, 3600.0)
-            vel = (0.0, 0.0, 0.0)
-            if kind == "walk":
-                vel = (_number(seg, "vx", 0.0, src, where, -1.0, 1.0), _number(seg, "vy", 0.0, src, where, -1.0, 1.0),
-                       _number(seg, "yaw_rate", 0.0, src, where, -1.0, 1.0))
-            segs.append(Segment(kind, name, dur, vel=vel))
+            vel = (float(seg.get("vx", 0.0)), float(seg.get("vy", 0.0)), float(seg.get("yaw_rate", 0.0)))
+            segs.append(Segment(kind, name, float(seg["duration_s"]), vel=vel))
         starts.append(t)
         t += segs[-1].duration_s
+        if t > MAX_TASK_S:
+            raise ConfigError(src, where, f"ends {t:.0f} s into the task; expected a task of at most "
+                                          f"{MAX_TASK_S:.0f} s")
     return Task(name=str(doc.get("name", Path(src).stem)), segments=tuple(segs), starts_s=tuple(starts), source=src)
 
 

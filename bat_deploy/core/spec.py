@@ -18,6 +18,7 @@ import yaml
 
 import robot_configs
 from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.schema import Field, Schema
 
 SPEC_SCHEMA = "bat-deploy/controller-spec@1"
 """Schema tag of a controller spec document."""
@@ -110,6 +111,8 @@ class ControllerSpec:
         groups: Observation groups in concatenation order (the ``obs`` input).
         action: Action decoding (None for a switcher, whose output is logits).
         phase_period_s: Gait-phase period (s) for the phase terms (velocity controllers).
+        control_dt_s: Control period the policy was trained at (s per tick); None when the spec does not say.
+            A bundle whose ``control_dt`` differs is refused at load.
         source: File the spec was read from (for error messages).
     """
 
@@ -120,6 +123,7 @@ class ControllerSpec:
     groups: tuple[GroupSpec, ...]
     action: ActionSpec | None
     phase_period_s: float = 1.0
+    control_dt_s: float | None = None
     source: str = "<spec>"
 
     @property
@@ -226,6 +230,7 @@ def parse_controller_spec(d: Any, src: str | Path = "<spec>") -> ControllerSpec:
     src = str(src)
     if not isinstance(d, dict):
         raise ConfigError(src, "", f"is {type(d).__name__}; expected a mapping (a controller spec)")
+    SPEC.validate({"schema": SPEC_SCHEMA, **d}, src)
     schema = d.get("schema", SPEC_SCHEMA)
     if schema != SPEC_SCHEMA:
         raise ConfigError(src, "schema", f"is {schema!r}; expected {SPEC_SCHEMA!r}")
@@ -253,9 +258,15 @@ def parse_controller_spec(d: Any, src: str | Path = "<spec>") -> ControllerSpec:
     phase = _num(d.get("phase_period_s", 1.0), src, "phase_period_s")
     if phase <= 0:
         raise ConfigError(src, "phase_period_s", f"is {phase}; expected a positive gait period in seconds")
+    dt = d.get("control_dt_s")
+    if dt is not None:
+        dt = _num(dt, src, "control_dt_s")
+        if not 0.001 <= dt <= 0.1:
+            raise ConfigError(src, "control_dt_s", f"is {dt}; expected the training control period in seconds "
+                                                   "(0.02 = 50 Hz)")
     if reference == "switcher" and d.get("action") is None:
         return ControllerSpec(name=name, reference=reference, inputs=tuple(inputs), outputs=outputs, groups=groups,
-                              action=None, phase_period_s=phase, source=src)
+                              action=None, phase_period_s=phase, control_dt_s=dt, source=src)
     act = _req(d, "action", src, "", dict)
     output = _req(act, "output", src, "action", str)
     if output not in outputs:
@@ -286,20 +297,95 @@ def parse_controller_spec(d: Any, src: str | Path = "<spec>") -> ControllerSpec:
     return ControllerSpec(name=name, reference=reference, inputs=tuple(inputs), outputs=outputs, groups=groups,
                           action=ActionSpec(output=output, dim=dim, joints=joints, scale=scale, clip=clip,
                                             offset=offset),
-                          phase_period_s=phase, source=src)
+                          phase_period_s=phase, control_dt_s=dt, source=src)
+
+
+SPEC = Schema("controller spec", {
+    "schema": Field("string", "File format tag.", enum=(SPEC_SCHEMA,), default=SPEC_SCHEMA),
+    "name": Field("string", "Spec name.", required=True),
+    "reference": Field("string", "What the policy is asked to do.", required=True,
+                       enum=("velocity", "motion", "switcher")),
+    "control_dt_s": Field("number", "Control period the policy was trained at (s).", minimum=0.001, maximum=0.1),
+    "phase_period_s": Field("number", "Gait-phase period (s).", minimum=0.0),
+    "inputs": Field("array", "Graph inputs in graph order.", required=True,
+                    items=Schema("input", {"name": Field("string", "Input name.", required=True),
+                                           "shape": Field("array", "Shape.", required=True,
+                                                          items=Field("integer", "Dimension.", minimum=1)),
+                                           "source": Field("string", "What fills it.",
+                                                           enum=("obs", "time_step"))})),
+    "outputs": Field("object", "Graph outputs with their shapes.", required=True, schema=Schema("outputs", open=True)),
+    "observation": Field("object", "Observation groups in concatenation order.", required=True,
+                         schema=Schema("observation", open=True)),
+    "action": Field("object", "Action decoding (absent for a switcher).", schema=Schema("action", open=True)),
+})
+"""A controller spec file; ``docs/schemas/spec.schema.json`` is generated from it."""
+
+
+MAX_YAML_BYTES = 64 << 20
+"""Largest YAML file read (bytes); suites and manifests are far smaller."""
+MAX_YAML_NODES = 1_000_000
+"""Most YAML nodes a file may expand to, aliases counted at their full size: a 500-byte alias bomb
+expands to billions."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """The safe loader with a cap on the expanded size of the document (aliases counted in full)."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._nodes = 0
+        self._sizes: dict[int, int] = {}
+
+    def _size(self, node: yaml.Node) -> int:
+        key = id(node)
+        if key not in self._sizes:
+            self._sizes[key] = 1  # a recursive alias counts once
+            if isinstance(node, yaml.SequenceNode):
+                self._sizes[key] = 1 + sum(self._size(v) for v in node.value)
+            elif isinstance(node, yaml.MappingNode):
+                self._sizes[key] = 1 + sum(self._size(k) + self._size(v) for k, v in node.value)
+        return self._sizes[key]
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        node = super().compose_node(parent, index)
+        self._nodes += self._size(node) if self._last_was_alias else 1
+        if self._nodes > MAX_YAML_NODES:
+            raise yaml.YAMLError(f"expands to more than {MAX_YAML_NODES} nodes (an alias bomb?)")
+        return node
+
+    def check_event(self, *choices: Any) -> bool:
+        hit = super().check_event(*choices)
+        if choices == (yaml.AliasEvent,):
+            self._last_was_alias = hit
+        return hit
+
+    _last_was_alias = False
 
 
 def load_yaml(path: str | Path) -> Any:
-    """Read a YAML file; a syntax error becomes a ConfigError naming the file and line."""
+    """Read a YAML file (UTF-8, at most :data:`MAX_YAML_BYTES`, expanding to at most :data:`MAX_YAML_NODES`);
+    any problem becomes a ConfigError naming the file (and line, for syntax errors)."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(path, "", "does not exist; expected a readable YAML file")
     try:
-        return yaml.safe_load(path.read_text())
+        if not path.is_file():
+            what = "is a broken link or a symlink loop" if path.is_symlink() else "does not exist"
+            raise ConfigError(path, "", f"{what}; expected a readable YAML file")
+        if path.stat().st_size > MAX_YAML_BYTES:
+            raise ConfigError(path, "", f"is {path.stat().st_size} bytes; expected a YAML file of at most "
+                                        f"{MAX_YAML_BYTES >> 20} MiB")
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(path, "", f"is not UTF-8 text (byte {exc.start}); expected a UTF-8 YAML file") from None
+    except OSError as exc:
+        raise ConfigError(path, "", f"cannot be read ({exc.strerror or exc}); expected a readable YAML file") from None
+    try:
+        return yaml.load(text, Loader=_BoundedLoader)  # a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError(path, "", f"is not valid YAML{at}: {getattr(exc, 'problem', exc)}") from None
+        raise ConfigError(path, "", f"is not valid YAML{at}: {getattr(exc, 'problem', None) or exc}") from None
+    except RecursionError:
+        raise ConfigError(path, "", "nests too deeply; expected a YAML file of ordinary depth") from None
 
 
 def load_controller_spec(path: str | Path) -> ControllerSpec:

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/task.schema.json
 schema: bat-deploy/task@1
 # The default sim2sim demo (~49 s): stand, walk forward, stand, one dance phrase with the agile
 # tracker, then back to the stable controller at a safe moment and stand.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/task.schema.json
 schema: bat-deploy/task@1
 # The default task on the real robot (bat-deploy --robot g1 without --task): stand in place for up to
 # 10 minutes. Nothing walks or dances by itself: the operator walks the robot with the left stick (vx, vy)

@@ -77,37 +77,66 @@ def _n_joints(params: dict[str, Any], joints: JointTable, spec: Any) -> int:
     return joints.num_joints if names is None else len(names)
 
 
+Read = Callable[[ObsContext, ControllerState], "np.ndarray | float"]
+
+
+def copy_term(name: str, dim: int | DimFn, read: Read, doc: str, sim_only: bool = False) -> None:
+    """Register a term that copies one signal of the context or the controller state (``read`` returns it:
+    an array view of the term's width, or a number for a width of 1)."""
+
+    def make(params: dict, joints: JointTable, spec: Any) -> Compute:
+        def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
+            out[:] = read(ctx, ctl)
+
+        return compute
+
+    make.__doc__ = doc
+    term(name, dim, sim_only)(make)
+
+
+# name, width, what it reads, doc (units, frame, shape), sim-only; terms that compute something follow below
+_COPIED: tuple[tuple[str, int | DimFn, Read, str, bool], ...] = (
+    ("base_ang_vel", 3, lambda ctx, ctl: ctx.state.gyro,
+     "Pelvis angular velocity from the IMU gyro, pelvis frame (rad/s), (3,).", False),
+    ("projected_gravity", 3, lambda ctx, ctl: ctx.projected_gravity,
+     "Gravity direction in the pelvis frame (unit vector), (3,).", False),
+    ("roll_pitch", 2, lambda ctx, ctl: ctx.roll_pitch,
+     "Pelvis roll and pitch (rad), (2,).", False),
+    ("last_action", lambda p, j, s: s.action.dim if s.action else j.num_joints, lambda ctx, ctl: ctl.last_action,
+     "This controller's previous raw action (after clip, before scaling), (action dim,).", False),
+    ("base_lin_vel", 3, lambda ctx, ctl: ctx.state.sim.base_lin_vel_b,
+     "Pelvis linear velocity in the pelvis frame (m/s) — simulator ground truth only, (3,).", True),
+    ("command_lin_vel", 2, lambda ctx, ctl: ctx.command.vel[:2],
+     "Commanded planar velocity (vx, vy) (m/s), (2,).", False),
+    ("command_ang_vel", 1, lambda ctx, ctl: ctx.command.vel[2],
+     "Commanded yaw rate (rad/s), (1,).", False),
+    ("command_stand", 1, lambda ctx, ctl: ctx.command.stand,
+     "Stand/walk indicator (1 = stand still), (1,).", False),
+    ("command_base_height", 1, lambda ctx, ctl: ctx.command.base_height_m,
+     "Reference pelvis height (m), (1,).", False),
+    ("command_waist", 3, lambda ctx, ctl: ctx.command.waist_ref,
+     "Waist reference joints (yaw, roll, pitch) (rad), (3,).", False),
+    ("command_upper_body", len(ARM_JOINTS), lambda ctx, ctl: ctx.command.upper_ref,
+     "Arm reference joints, motor order 15-28 (rad), (14,).", False),
+    ("ref_lin_vel_b", 3, lambda ctx, ctl: ctx.motion.root_lin_vel_b,
+     "Reference root linear velocity in its heading frame (m/s), (3,).", False),
+    ("ref_yaw_rate", 1, lambda ctx, ctl: ctx.motion.yaw_rate,
+     "Reference root yaw rate (rad/s), (1,).", False),
+    ("ref_base_height", 1, lambda ctx, ctl: ctx.motion.root_pos_w[2],
+     "Reference root height of the current motion frame (m), (1,).", False),
+    ("prev_selection", 2, lambda ctx, ctl: ctx.selection,
+     "One-hot of the controller selected at the previous tick (pi_d, pi_c), (2,).", False),
+    ("executed_action", lambda p, j, s: j.num_joints, lambda ctx, ctl: ctx.executed_action,
+     "Previous raw action of the controller that drove the robot, 29-DoF space, (n,).", False),
+    ("policy_state", 3, lambda ctx, ctl: ctx.policy_state,
+     "Switching state: dwell of the active controller / 5 s (clipped to 1), stability gate open (0/1), "
+     "progress through the current task segment (0-1), (3,).", False),
+)
+for _row in _COPIED:
+    copy_term(*_row)
+
+
 # --- proprioception ------------------------------------------------------------------------------------
-
-
-@term("base_ang_vel", 3)
-def base_ang_vel(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Pelvis angular velocity from the IMU gyro, pelvis frame (rad/s), (3,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.state.gyro
-
-    return compute
-
-
-@term("projected_gravity", 3)
-def projected_gravity(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Gravity direction in the pelvis frame (unit vector), (3,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.projected_gravity
-
-    return compute
-
-
-@term("roll_pitch", 2)
-def roll_pitch(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Pelvis roll and pitch (rad), (2,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.roll_pitch
-
-    return compute
 
 
 @term("dof_pos", _n_joints)
@@ -135,89 +164,6 @@ def dof_vel(params: dict, joints: JointTable, spec: Any) -> Compute:
             out[:] = ctx.state.dq
         else:
             np.take(ctx.state.dq, idx, out=out)
-
-    return compute
-
-
-@term("last_action", lambda p, j, s: s.action.dim if s.action else j.num_joints)
-def last_action(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """This controller's previous raw action (after clip, before scaling), (action dim,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctl.last_action
-
-    return compute
-
-
-@term("base_lin_vel", 3, sim_only=True)
-def base_lin_vel(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Pelvis linear velocity in the pelvis frame (m/s) — simulator ground truth only, (3,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.state.sim.base_lin_vel_b
-
-    return compute
-
-
-# --- velocity command ----------------------------------------------------------------------------------
-
-
-@term("command_lin_vel", 2)
-def command_lin_vel(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Commanded planar velocity (vx, vy) (m/s), (2,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.command.vel[:2]
-
-    return compute
-
-
-@term("command_ang_vel", 1)
-def command_ang_vel(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Commanded yaw rate (rad/s), (1,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[0] = ctx.command.vel[2]
-
-    return compute
-
-
-@term("command_stand", 1)
-def command_stand(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Stand/walk indicator (1 = stand still), (1,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[0] = ctx.command.stand
-
-    return compute
-
-
-@term("command_base_height", 1)
-def command_base_height(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Reference pelvis height (m), (1,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[0] = ctx.command.base_height_m
-
-    return compute
-
-
-@term("command_waist", 3)
-def command_waist(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Waist reference joints (yaw, roll, pitch) (rad), (3,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.command.waist_ref
-
-    return compute
-
-
-@term("command_upper_body", len(ARM_JOINTS))
-def command_upper_body(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Arm reference joints, motor order 15-28 (rad), (14,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.command.upper_ref
 
     return compute
 
@@ -320,75 +266,11 @@ def ref_joint_pos(params: dict, joints: JointTable, spec: Any) -> Compute:
     return compute
 
 
-@term("ref_base_height", 1)
-def ref_base_height(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Reference root height of the current motion frame (m), (1,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[0] = ctx.motion.root_pos_w[2]
-
-    return compute
-
-
 @term("ref_roll_pitch", 2)
 def ref_roll_pitch(params: dict, joints: JointTable, spec: Any) -> Compute:
     """Reference root roll and pitch of the current motion frame (rad), (2,)."""
 
     def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
         rot.roll_pitch_of(ctx.motion.root_quat_wxyz, out)
-
-    return compute
-
-
-@term("ref_lin_vel_b", 3)
-def ref_lin_vel_b(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Reference root linear velocity in its heading frame (m/s), (3,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.motion.root_lin_vel_b
-
-    return compute
-
-
-@term("ref_yaw_rate", 1)
-def ref_yaw_rate(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Reference root yaw rate (rad/s), (1,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[0] = ctx.motion.yaw_rate
-
-    return compute
-
-
-# --- switcher ------------------------------------------------------------------------------------------
-
-
-@term("prev_selection", 2)
-def prev_selection(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """One-hot of the controller selected at the previous tick (pi_d, pi_c), (2,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.selection
-
-    return compute
-
-
-@term("executed_action", lambda p, j, s: j.num_joints)
-def executed_action(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Previous raw action of the controller that drove the robot, 29-DoF space, (n,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.executed_action
-
-    return compute
-
-
-@term("policy_state", 3)
-def policy_state(params: dict, joints: JointTable, spec: Any) -> Compute:
-    """Switching state: dwell of the active controller / 5 s (clipped to 1), stability gate open (0/1),
-    motion progress in the current segment (0-1), (3,)."""
-
-    def compute(ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
-        out[:] = ctx.policy_state
 
     return compute

@@ -1,7 +1,9 @@
+# yaml-language-server: $schema=../../docs/schemas/spec.schema.json
 schema: bat-deploy/controller-spec@1
 # holosoma-inference G1 29-DoF velocity-commanded locomotion (FastSAC / PPO loco files), 100-d input.
 # holosoma concatenates its terms in ALPHABETICAL order of their names; here that order is written out.
 name: holosoma_loco
+control_dt_s: 0.02          # trained at 50 Hz; a bundle with another control_dt is refused
 reference: velocity
 phase_period_s: 1.0          # gait phase advances 2*pi per second
 inputs:

@@ -1,9 +1,11 @@
+# yaml-language-server: $schema=../../docs/schemas/spec.schema.json
 schema: bat-deploy/controller-spec@1
 # holosoma-inference G1 29-DoF whole-body dance tracker (PPO), 154-d input + motion time step. The dance
 # clip is baked into the graph: given time_step it also returns the reference joint_pos/joint_vel and
 # the reference root pose, which feed the next tick's observation (one-frame lag, as in training).
 # Terms in holosoma's alphabetical order, written out.
 name: holosoma_wbt_dance
+control_dt_s: 0.02          # trained at 50 Hz; a bundle with another control_dt is refused
 reference: motion
 inputs:
   - {name: obs, shape: [1, 154], source: obs}

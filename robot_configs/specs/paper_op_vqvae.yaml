@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/spec.schema.json
 schema: bat-deploy/controller-spec@1
 # The option model of the BAT paper's switcher: an Op-VQ-VAE encoder over a window of reference-motion
 # frames, its codebook (nearest-entry quantisation inside the graph) and the option head p_phi(c | z).

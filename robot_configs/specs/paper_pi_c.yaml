@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/spec.schema.json
 schema: bat-deploy/controller-spec@1
 # The BAT paper's coupled whole-body policy pi_C (GMT-style student with a causal reference window):
 # o_t = [m_t (20 past reference frames x 30), h_t (74), h_{t-19:t} (20 x 74)] = 2154.
@@ -6,6 +7,7 @@ schema: bat-deploy/controller-spec@1
 # roll/pitch and wrist pitch/yaw excluded). Output: 23-DoF action remapped to 29 DoF with the
 # default pose at the unmapped joints, q* = q_init + 0.25 u.
 name: paper_pi_c
+control_dt_s: 0.02          # trained at 50 Hz; a bundle with another control_dt is refused
 reference: motion
 inputs:
   - {name: obs, shape: [1, 2154], source: obs}

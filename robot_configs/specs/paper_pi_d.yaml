@@ -1,8 +1,10 @@
+# yaml-language-server: $schema=../../docs/schemas/spec.schema.json
 schema: bat-deploy/controller-spec@1
 # The BAT paper's decoupled whole-body policy pi_D (FALCON-style): per-step h_t of 115 values,
 # five steps stacked oldest first -> 575. Output: 29-DoF action, q* = q_init + 0.25 u.
 # Joint positions are relative to the default pose.
 name: paper_pi_d
+control_dt_s: 0.02          # trained at 50 Hz; a bundle with another control_dt is refused
 reference: velocity
 inputs:
   - {name: obs, shape: [1, 575], source: obs}

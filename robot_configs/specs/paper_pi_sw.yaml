@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/spec.schema.json
 schema: bat-deploy/controller-spec@1
 # The BAT paper's switching policy pi_sw: per-step o_bar_t of 130 values, five steps stacked NEWEST
 # first ([o_t, ..., o_{t-4}]) -> 650; output: 2 logits (pi_D, pi_C).

@@ -10,7 +10,8 @@ import pytest
 import yaml
 
 from bat_deploy.apps.cli import main
-from bat_deploy.config.bundle import DEFAULT_MANIFEST, load_bundle, resolve_file
+from bat_deploy.config.bundle import load_bundle
+from bat_deploy.config.bundle_files import DEFAULT_MANIFEST, resolve_file
 from bat_deploy.core.errors import ConfigError
 
 
@@ -20,7 +21,7 @@ def write_bundle(tmp_path: Path, edit) -> Path:
         src = resolve_file(m["controllers"][slot]["onnx"]["path"], DEFAULT_MANIFEST.parent, DEFAULT_MANIFEST, "")
         shutil.copy(src, tmp_path / f"{slot}.onnx")
         m["controllers"][slot]["onnx"] = {"path": f"{slot}.onnx"}
-        from bat_deploy.config.bundle import sha256_of
+        from bat_deploy.config.bundle_files import sha256_of
 
         m["controllers"][slot]["onnx"]["sha256"] = sha256_of(tmp_path / f"{slot}.onnx")
     edit(m, tmp_path)
@@ -76,7 +77,7 @@ def test_bad_bundle_exits_2_with_precise_message(tmp_path, capsys, edit, must_sa
 @pytest.mark.parametrize(("body", "must_say"), [
     ("segments: [{kind: stand, duration_s: 2}, {kind: jump}]", ["segments[1].kind", "stand, walk, dance"]),
     ("segments: [{kind: dance, frames: [0, 9000]}]", ["segments[0].frames", "6574"]),
-    ("segments: [{kind: walk, duration_s: 2, vx: 3.0}]", ["segments[0].vx", "[-1.0, 1.0]"]),
+    ("segments: [{kind: walk, duration_s: 2, vx: 3.0}]", ["segments[0].vx", "[-1, 1]"]),
     ("segments: [{kind: stand, duration_s: 2}\n  - oops", ["not valid YAML", "line"]),
 ])
 def test_malformed_task_exits_2(tmp_path, capsys, body, must_say):
@@ -119,7 +120,7 @@ def test_robot_refuses_bundle_needing_sim_only_state(tmp_path, capsys):
     def sim_only(m, d):
         spec = yaml.safe_load((Path(__file__).parents[2] / "robot_configs/specs/holosoma_loco.yaml").read_text())
         for term in spec["observation"]["groups"][0]["terms"]:
-            if term["fn"] == "projected_gravity":  # same width (3): the graph still fits
+            if term["fn"] == "base_ang_vel":  # same width (3) and zero at rest: the graph still fits
                 term["fn"] = "base_lin_vel"
         m["controllers"]["pi_d"]["spec"] = spec
 
@@ -129,7 +130,7 @@ def test_robot_refuses_bundle_needing_sim_only_state(tmp_path, capsys):
                  "--runs", str(tmp_path / "runs")])
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
-    assert "controllers.pi_d.spec" in err and "actor_obs.projected_gravity" in err and "simulator-only" in err
+    assert "controllers.pi_d.spec" in err and "actor_obs.base_ang_vel" in err and "simulator-only" in err
     assert not (tmp_path / "runs").exists()
 
 

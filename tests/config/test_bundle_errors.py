@@ -15,7 +15,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bat_deploy.config.bundle import MANIFEST_NAME, load_bundle, sha256_of
+from bat_deploy.config.bundle import load_bundle
+from bat_deploy.config.bundle_files import MANIFEST_NAME, sha256_of
 from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.state import RobotState
 from bat_deploy.observations.context import ObsContext

@@ -15,8 +15,8 @@ from rich.console import Console
 
 from bat_deploy.apps.check import check_main
 from bat_deploy.apps.cli import main as bat_deploy
-from bat_deploy.config.bundle import MANIFEST_NAME, sha256_of
-from bat_deploy.config.check import check_bundle
+from bat_deploy.config.bundle_checks import check_bundle
+from bat_deploy.config.bundle_files import MANIFEST_NAME, sha256_of
 from export.import_onnx import default_bundle
 from robot_configs import G1_29DOF
 
@@ -78,14 +78,14 @@ def test_every_problem_is_listed(folder, tmp_path):
     (b / MANIFEST_NAME).write_text(yaml.safe_dump(m, sort_keys=False))
     code, out = run_check(b, "g1")
     assert code == 1
-    summary = out[out.index("problem(s)"):]
+    summary = " ".join(out[out.index("problem(s)"):].split())  # the table wraps long lines
     for text in ["controllers.pi_d.onnx.sha256", "hashes to",
                  "joint 0 is 'right_hip_pitch_joint'",
                  "kp left_knee_joint = 600 Nm/rad outside 0..500",
                  "scale 5 rad/unit on left_ankle_roll_joint exceeds its whole range 0.524 rad",
                  "at the nominal standing state",
                  "actor_obs.base_ang_vel (base_lin_vel) — unavailable on the robot",
-                 "manifest clip_frames 100, graph clamps after 6574 frames"]:
+                 "controllers.pi_c.clip_frames': is 100; the clip baked into pi_c.onnx has 6574 frames"]:
         assert text in summary, f"{text!r} missing from:\n{summary}"
     n = int(re.search(r"(\d+) problem\(s\)", out).group(1))
     assert n == 7  # exactly the seven planted problems, nothing spurious
@@ -118,7 +118,7 @@ def test_switcher_sim_only_state_fails_for_the_robot(folder, tmp_path):
     assert re.search(r"switcher\.pi_sw +│ latency +│ ok +│ median \d+ us", out)
     assert re.search(r"switcher\.option_model +│ latency +│ ok +│ median \d+ us", out)
     code, out = run_check(b, "g1")
-    assert code == 1 and "o_bar.v (base_lin_vel) — unavailable on the robot" in out
+    assert code == 1 and "o_bar.v (base_lin_vel) — unavailable on the robot" in " ".join(out.split())
     # a calibration file edited after export: its hash no longer matches
     cal = b / "fusion_calibration.json"
     cal.write_text(cal.read_text().replace('"delta": ', '"delta": 0.0001 + '))
@@ -132,7 +132,7 @@ def test_runtime_side_never_imports_torch_or_onnx():
     import sys
 
     code = ("import sys\n"
-            "from bat_deploy.config.check import check_bundle\n"
+            "from bat_deploy.config.bundle_checks import check_bundle\n"
             "from bat_deploy.config.bundle import load_bundle\n"
             "import export.import_onnx, export.cli\n"
             "label, report = check_bundle(None, 'g1', runs=5)\n"

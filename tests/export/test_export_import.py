@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from bat_deploy.config.bundle import DEFAULT_MANIFEST, MANIFEST_NAME, load_bundle, resolve_file, sha256_of
+from bat_deploy.config.bundle import load_bundle
+from bat_deploy.config.bundle_files import DEFAULT_MANIFEST, MANIFEST_NAME, resolve_file, sha256_of
 from export.cli import main as bat_export
 from robot_configs import G1_29DOF
 

@@ -14,7 +14,8 @@ import yaml
 torch = pytest.importorskip("torch")
 onnx = pytest.importorskip("onnx")
 
-from bat_deploy.config.bundle import MANIFEST_NAME, load_bundle  # noqa: E402
+from bat_deploy.config.bundle import load_bundle  # noqa: E402
+from bat_deploy.config.bundle_files import MANIFEST_NAME  # noqa: E402
 from bat_deploy.core.errors import ConfigError  # noqa: E402
 from bat_deploy.core.spec import builtin_spec  # noqa: E402
 from bat_deploy.core.state import RobotState  # noqa: E402

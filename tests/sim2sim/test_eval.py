@@ -61,7 +61,7 @@ def test_bad_mode_and_bad_suite_exit_2(tmp_path: Path, capsys: pytest.CaptureFix
 
 @pytest.mark.parametrize(("patch", "field"), [
     ({"clock": "wall"}, "clock"),
-    ({"success": {"dance_err": 1}}, "success"),
+    ({"success": {"dance_err": 1}}, "success.dance_err"),
     ({"sequences": [{"name": "x", "segments": [{"kind": "fly"}]}]}, "sequences[0].segments[0].kind"),
     ({"sequences": [{"name": "x", "segments": [{"kind": "stand", "duration_s": 1}],
                      "sensor": {"latency_ticks": -1}}]}, "sequences[0].sensor.latency_ticks"),
