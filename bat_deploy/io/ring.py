@@ -31,7 +31,7 @@ def yield_gil() -> None:
 
     A drain thread doing pure-Python work otherwise keeps the GIL until CPython's switch interval (5 ms)
     forces a hand-over, which shows up as wake-up lateness in the loop; drain hooks call this between
-    chunks of work (measured on the dev VM: loop lateness p50 ~2 ms -> ~0.4 ms under a busy encoder).
+    chunks of work (the loop's lateness under a busy encoder drops several-fold; ``bat-deploy bench``).
     """
     time.sleep(0)
 

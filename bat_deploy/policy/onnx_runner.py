@@ -1,7 +1,7 @@
 """ONNX Runtime session with inputs and outputs bound to preallocated numpy buffers.
 
-One intra-op thread, sequential execution (the default thread pool has 10-20x worse p99 under
-contention on a shared 2-core machine; see the real-time facts). ``run()`` allocates nothing: ORT reads
+One intra-op thread, sequential execution (ONNX Runtime's default thread pool has a much worse p99
+when cores are shared; ``bat-deploy bench`` measures both). ``run()`` allocates nothing: ORT reads
 the input buffers and writes the output buffers in place through IO binding.
 """
 

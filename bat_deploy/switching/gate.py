@@ -1,7 +1,7 @@
 """Stability gate for switching back to the stable controller, from signals the real robot has.
 
-Measured with the default pair (reference facts): handing the robot from the agile tracker back to the
-stable controller fails ~5% of the time in single support and ~0% with both feet down and a slow body.
+With the default pair, a hand-back from the agile tracker to the stable controller fails far more often in
+single support than with both feet down and a slow body (``docs/eval.md`` has the figures).
 The G1 reports neither foot contact nor pelvis velocity, so the gate estimates both from proprioception,
 identically on the robot and in simulation:
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import time
 
 SPIN_S = 1e-3
-"""Sleep until this long before a deadline, then spin: ~7 us lateness instead of ~250 us for a plain
-sleep, at ~0.9 ms of CPU per tick (measured, see the real-time facts)."""
+"""Sleep until this long before a deadline, then spin: microseconds of lateness instead of a plain sleep's
+hundreds, for about this much CPU per tick (``bat-deploy bench`` measures the lateness)."""
 
 
 class WallClock:
