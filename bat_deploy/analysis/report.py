@@ -301,6 +301,15 @@ def _main_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _foxglove(run_path: str) -> Path:
+    from bat_deploy.io.foxglove.convert import write_foxglove_record
+    from robot_configs import MJCF_PATH, get_robot
+
+    run = read_run(run_path)
+    joints = get_robot(str(run.meta.get("robot", "g1_29dof")))
+    return write_foxglove_record(run, joints, MJCF_PATH, Path(run.path).with_name("foxglove.mcap"))
+
+
 def main_report(argv: Sequence[str] | None = None) -> int:
     """CLI entry of ``bat-deploy report RUN [--out DIR] [--json] [--no-plots] [--compare OTHER]``; returns the
     exit code."""
@@ -312,9 +321,17 @@ def main_report(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--compare", metavar="OTHER", default=None,
                         help="compare with another run of the same task (e.g. the robot vs --sim mujoco): per "
                              "segment tracking error and joint-space divergence, switch times, compare.png")
+    parser.add_argument("--foxglove", action="store_true",
+                        help="also write <run>/foxglove.mcap: the run with Foxglove's schemas (3D G1, joints, log)")
     args = parser.parse_args(argv)
     if args.compare is not None:
         return _main_compare(args)
+    if args.foxglove:
+        try:
+            print(f"wrote {_foxglove(args.run)} (open it in Foxglove with the layout docs/foxglove_layout.json)")
+        except BatDeployError as e:
+            print(f"bat-deploy report: error: {e}", file=sys.stderr)
+            return e.exit_code
     try:
         summary = report(args.run, args.out, plots=not args.no_plots)
     except BatDeployError as e:

@@ -68,6 +68,10 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--parallel-inference", action="store_true",
                    help="run the tracker's graph on a worker thread beside the loop (identical results; faster "
                         "only with a free core - compare with `bat-deploy bench`)")
+    p.add_argument("--foxglove", action="store_true",
+                   help="serve the run live to Foxglove (3D G1, joints, switcher, log) and write foxglove.mcap")
+    p.add_argument("--foxglove-port", type=int, default=8765, help="Foxglove WebSocket port (default 8765)")
+    p.add_argument("--foxglove-host", default="127.0.0.1", help="loopback address to listen on (default 127.0.0.1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -122,6 +126,10 @@ def run_main(args: argparse.Namespace) -> int:
     from bat_deploy.runtime.session import SessionOptions, run_session
     from bat_deploy.switching.modes import make_mode
 
+    if args.foxglove:  # checked before anything slow
+        from bat_deploy.io.foxglove.sink import check_listen_host
+
+        check_listen_host(args.foxglove_host)
     bundle = load_bundle(args.bundle, target_robot=args.robot)
     clip = bundle.controllers["pi_c"].clip_frames
     # On the robot nothing walks or dances by itself unless a task says so: the default there is to stand
@@ -139,7 +147,9 @@ def run_main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise BatDeployError(str(exc)) from None
     opts = SessionOptions(run_root=args.runs, label=args.sim or args.robot, record=not args.no_record,
-                          progress=not args.quiet, summary_path=args.summary, max_s=args.max_s)
+                          progress=not args.quiet, summary_path=args.summary, max_s=args.max_s,
+                          foxglove_port=args.foxglove_port if args.foxglove else None,
+                          foxglove_host=args.foxglove_host)
     op_opts = OperatorOptions(telemetry=args.telemetry, commands=args.commands, zenoh_config=args.zenoh_config,
                               endpoint=args.zenoh_endpoint, tick_decimation=args.tick_decimation,
                               keyboard=not args.no_keyboard)

@@ -7,6 +7,7 @@ differ (a scripted start in unattended simulation; remote, keyboard and network 
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -37,6 +38,9 @@ class SessionOptions:
         progress: Show a progress bar.
         summary_path: Also write the summary JSON here.
         max_s: Hard limit on the run (s of the backend clock).
+        foxglove_port: Serve the run live to Foxglove on this loopback port and write ``foxglove.mcap``
+            (None = neither; 0 = any free port).
+        foxglove_host: Loopback address the Foxglove server listens on.
     """
 
     run_root: Path = Path("runs")
@@ -45,6 +49,8 @@ class SessionOptions:
     progress: bool = True
     summary_path: Path | None = None
     max_s: float | None = None
+    foxglove_port: int | None = None
+    foxglove_host: str = "127.0.0.1"
 
 
 def new_run_dir(root: Path, label: str) -> Path:
@@ -80,6 +86,16 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
             record_to = getattr(op, "record_to", None)
             if record_to is not None:
                 record_to(recorder)
+    if opts.foxglove_port is not None:
+        from bat_deploy.io.foxglove.sink import FoxgloveSink
+        from robot_configs import MJCF_PATH
+
+        fox = FoxgloveSink(bundle.robot, mjcf_path or MJCF_PATH, port=opts.foxglove_port, host=opts.foxglove_host,
+                           mcap_path=run_dir / "foxglove.mcap")
+        sinks.append(fox)
+        if opts.progress:
+            print(f"bat-deploy: Foxglove: ws://{opts.foxglove_host}:{fox.port} (open connection in Foxglove; "
+                  f"layout docs/foxglove_layout.json)", file=sys.stderr)
     progress_hook = None
     progress_ctx = None
     if opts.progress:
