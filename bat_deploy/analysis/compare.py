@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from bat_deploy.analysis.series import CONTROLLER_COLORS, control_dt_of, tracking_error, value_spans
+from bat_deploy.analysis.series import CONTROLLER_COLORS, RUN_COLORS, control_dt_of, tracking_error, value_spans
 from bat_deploy.core.enums import MODES, SLOTS
 from bat_deploy.core.tick_record import STAGES
 from bat_deploy.io.recording.reader import RunData, read_run
@@ -104,8 +104,8 @@ def plot_compare(cmp: dict[str, Any], path: Path) -> Path:
     ax.set_title("Run comparison, aligned at RUN: joint-space divergence")
     ax.grid(alpha=0.3)
     ax = axes[1]
-    ax.plot(sa, err_a, lw=0.8, label="a: " + str(cmp["a"]["backend"]))
-    ax.plot(sb, err_b, lw=0.8, label="b: " + str(cmp["b"]["backend"]))
+    ax.plot(sa, err_a, lw=0.8, color=RUN_COLORS["a"], label="a: " + str(cmp["a"]["backend"]))
+    ax.plot(sb, err_b, lw=0.8, color=RUN_COLORS["b"], label="b: " + str(cmp["b"]["backend"]))
     ax.set_ylabel("mean |q - q_ref| (rad)")
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
@@ -114,8 +114,12 @@ def plot_compare(cmp: dict[str, Any], path: Path) -> Path:
         dt = float(np.median(np.diff(s))) if len(s) > 1 else 0.02
         for t0, t1, v in value_spans(ticks["active"], s, dt):
             ax.broken_barh([(t0, t1 - t0)], (1 - row + 0.1, 0.8), color=CONTROLLER_COLORS[SLOTS[v]])
-    ax.set_yticks([1.5, 0.5], ["a", "b"])
-    ax.set_xlabel("time since RUN (s)   [controller: blue pi_d, orange pi_c]")
+    ax.set_yticks([1.5, 0.5], ["a: active", "b: active"])
+    ax.set_xlabel("time since RUN (s)")
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[Patch(color=CONTROLLER_COLORS[s], label=f"{s} active") for s in SLOTS], loc="upper right",
+              fontsize=7, ncol=2)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

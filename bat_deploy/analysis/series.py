@@ -7,6 +7,9 @@ from typing import Any
 import numpy as np
 
 CONTROLLER_COLORS = {"pi_d": "#4c72b0", "pi_c": "#dd8452"}
+"""The controllers' colours in every figure (the monitor uses the nearest terminal colours)."""
+RUN_COLORS = {"a": "#2ca02c", "b": "#9467bd"}
+"""Run A / run B in comparisons: never the controller colours."""
 MODE_COLORS = {"PASSIVE": "#bbbbbb", "RAMP": "#8fbcd4", "HOLD": "#6aa84f", "RUN": "#2e7d32",
                "DAMP": "#c62828"}
 

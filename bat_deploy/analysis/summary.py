@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from bat_deploy.analysis.series import CONTROLLER_COLORS
 from bat_deploy.config.tasks import Task
 from bat_deploy.safety.state_machine import RUN
 
@@ -145,9 +146,11 @@ def plot_timeline(rows: np.ndarray, task: Task, path: Path) -> None:
         t = run["t"] - run["t"][0]
         err = np.nanmean(np.abs(run["q"] - run["q_ref"]), axis=1)
         agile = run["active"] == 1
-        ax.fill_between(t, 0, 1, where=agile, transform=ax.get_xaxis_transform(), color="tab:red", alpha=0.15,
+        ax.fill_between(t, 0, 1, where=agile, transform=ax.get_xaxis_transform(), color=CONTROLLER_COLORS["pi_c"],
+                        alpha=0.2,
                         step="post", label="pi_C (agile) active")
-        ax.fill_between(t, 0, 1, where=~agile, transform=ax.get_xaxis_transform(), color="tab:blue", alpha=0.08,
+        ax.fill_between(t, 0, 1, where=~agile, transform=ax.get_xaxis_transform(), color=CONTROLLER_COLORS["pi_d"],
+                        alpha=0.12,
                         step="post", label="pi_D (stable) active")
         ax.plot(t, err, color="k", lw=0.8, label="mean |q - q_ref| (rad)")
         for i, s in enumerate(task.segments):

@@ -127,7 +127,7 @@ def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
         con.print(f"tables: {args.markdown}")
     if args.plots is not None:
         args.plots.mkdir(parents=True, exist_ok=True)
-        plot_success(agg, args.plots / f"{suite.name}_success.png")
+        plot_success(agg, args.plots / f"{suite.name}_success.png", runs=results)
         plot_timelines(results, args.plots / f"{suite.name}_timelines.png")
         con.print(f"plots: {args.plots}")
     return doc

@@ -100,43 +100,89 @@ def write_json(path: str | Path, doc: dict[str, Any]) -> None:
     Path(path).write_text(json.dumps(_clean(doc), indent=1))
 
 
-def plot_success(modes: dict[str, dict[str, Any]], path: str | Path) -> None:
-    """Bar chart of success rate (and pushes survived) by mode."""
+FAILURE_KINDS = ("fall", "tracking", "walk", "not finished", "other")
+"""Why a run failed, in the order the success chart stacks them."""
+FAILURE_COLORS = {"fall": "#8c2d04", "tracking": "#d9a441", "walk": "#7a9a01", "not finished": "#9e9e9e",
+                  "other": "#5e5e5e"}
+PUSH_COLOR = "#6a3d9a"
+
+
+def failure_kind(why: list[str]) -> str:
+    """The first reason a run failed, as one of :data:`FAILURE_KINDS` (``why`` is a run's reason list)."""
+    text = " ".join(why).lower()
+    for kind, words in (("fall", ("fell", "fall", "damp")), ("not finished", ("not finished", "not completed")),
+                        ("tracking", ("dance",)), ("walk", ("walk",))):
+        if any(w in text for w in words):
+            return kind
+    return "other"
+
+
+def plot_success(modes: dict[str, dict[str, Any]], path: str | Path,
+                 runs: dict[str, list[dict[str, Any]]] | None = None) -> None:
+    """Success rate and pushes survived by mode, every bar labelled (a 0% bar shows as a labelled stub),
+    and beside it why the other runs failed (fall, tracking, walk, not finished), stacked per mode."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = list(modes)
-    fig, ax = plt.subplots(figsize=(1.3 * len(names) + 2, 3.2))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(2.2 * len(names) + 3, 3.6), gridspec_kw={"width_ratios": [3, 2]})
     succ = [100 * modes[n]["success_rate"] for n in names]
     rob = [100 * modes[n]["pushes_survived"] / max(1, modes[n]["pushes_total"]) for n in names]
-    x = range(len(names))
-    ax.bar([i - 0.2 for i in x], succ, 0.4, label="task success", color="#3b6fb6")
-    ax.bar([i + 0.2 for i in x], rob, 0.4, label="pushes survived", color="#c8553d")
-    ax.set_xticks(list(x), [MODE_LABELS.get(n, n) for n in names])
-    ax.set_ylabel("%")
-    ax.set_ylim(0, 105)
-    ax.legend(loc="upper left", fontsize=8)
+    x = list(range(len(names)))
+    labels = [MODE_LABELS.get(n, n) for n in names]
+    for offset, values, label, color in ((-0.2, succ, "task success", "#3b6fb6"),
+                                         (0.2, rob, "pushes survived", "#a0a0a0")):
+        bars = ax.bar([i + offset for i in x], [max(v, 0.8) for v in values], 0.4, label=label, color=color)
+        for bar, v in zip(bars, values, strict=True):
+            ax.annotate(f"{v:.0f}%", (bar.get_x() + bar.get_width() / 2, bar.get_height()), ha="center",
+                        va="bottom", fontsize=7, xytext=(0, 2), textcoords="offset points")
+    ax.set_xticks(x, labels, fontsize=8)
+    ax.set_ylabel("% of sequences")
+    ax.set_ylim(0, 128)
+    ax.set_yticks(range(0, 101, 20))
+    ax.legend(loc="upper center", fontsize=7, ncol=2, frameon=False)
     n = modes[names[0]]["n"] if names else 0
-    ax.set_title(f"Success by mode ({n} sequences)")
+    ax.set_title(f"Success by mode ({n} sequences)", fontsize=9)
+    bottom = [0.0] * len(names)
+    for kind in FAILURE_KINDS:
+        counts = [sum(1 for r in (runs or {}).get(m, []) if not r["success"] and failure_kind(r.get("why", [])) == kind)
+                  for m in names]
+        if any(counts):
+            ax2.bar(x, counts, 0.6, bottom=bottom, label=kind, color=FAILURE_COLORS[kind])
+            bottom = [b + c for b, c in zip(bottom, counts, strict=True)]
+    for i, total in enumerate(bottom):
+        ax2.annotate(f"{total:.0f}", (i, total), ha="center", va="bottom", fontsize=7, xytext=(0, 2),
+                     textcoords="offset points")
+    ax2.set_xticks(x, labels, fontsize=8)
+    ax2.set_ylim(0, max(1.0, max(bottom, default=0.0)) * 1.25)
+    ax2.yaxis.get_major_locator().set_params(integer=True)
+    ax2.set_ylabel("failed runs")
+    ax2.set_title("Why runs failed" if runs else "Why runs failed (no per-run data)", fontsize=9)
+    if any(bottom):
+        ax2.legend(fontsize=7, loc="upper center", ncol=3, frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 def plot_timelines(runs_by_mode: dict[str, list[dict[str, Any]]], path: str | Path, max_sequences: int = 8) -> None:
-    """Per-sequence switch timelines: for each sequence one panel, one row per mode (pi_C red, pi_D blue),
-    dance ticks shaded, falls marked with x."""
+    """Per-sequence switch timelines: for each sequence one panel, one row per mode, the active controller in
+    the project's controller colours, dance segments shaded, pushes and falls marked, a legend for each."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from bat_deploy.analysis.series import CONTROLLER_COLORS
 
     modes = list(runs_by_mode)
     seqs = sorted({r["sequence"] for rs in runs_by_mode.values() for r in rs})[:max_sequences]
     if not seqs:
         return
-    fig, axes = plt.subplots(len(seqs), 1, figsize=(10, 0.5 + 0.32 * len(modes) * len(seqs) + 0.3 * len(seqs)),
+    fig, axes = plt.subplots(len(seqs), 1, figsize=(10, 1.0 + 0.32 * len(modes) * len(seqs) + 0.3 * len(seqs)),
                              squeeze=False)
     for ax, seq in zip(axes[:, 0], seqs, strict=True):
         for row, mode in enumerate(modes):
@@ -148,19 +194,28 @@ def plot_timelines(runs_by_mode: dict[str, list[dict[str, Any]]], path: str | Pa
             if t.size < 2:
                 continue
             ax.fill_between(t, row - 0.45, row + 0.45, where=kind == 2, color="0.88", step="post", lw=0)
-            ax.fill_between(t, row - 0.3, row + 0.3, where=act == 1, color="#c8553d", step="post", lw=0)
-            ax.fill_between(t, row - 0.3, row + 0.3, where=act == 0, color="#3b6fb6", step="post", lw=0)
+            ax.fill_between(t, row - 0.3, row + 0.3, where=act == 1, color=CONTROLLER_COLORS["pi_c"], step="post",
+                            lw=0)
+            ax.fill_between(t, row - 0.3, row + 0.3, where=act == 0, color=CONTROLLER_COLORS["pi_d"], step="post",
+                            lw=0)
+            for push in run.get("push_log", []):
+                ax.plot([push["t_s"]], [row + 0.42], marker="v", color=PUSH_COLOR, ms=6, ls="none")
             for f in run["falls"]:
                 ax.plot([f["t_s"]], [row], "kx", ms=8, mew=2)
         ax.set_yticks(range(len(modes)), [MODE_LABELS.get(m, m) for m in modes], fontsize=7)
         ax.set_ylim(-0.6, len(modes) - 0.4)
         ax.set_title(seq, fontsize=8, loc="left")
         ax.tick_params(axis="x", labelsize=7)
-    axes[-1, 0].set_xlabel("time since RUN (s)   [blue pi_D, red pi_C, grey = dance segment, x = fall]")
-    fig.tight_layout()
+    axes[-1, 0].set_xlabel("time since RUN (s)")
+    handles = [Patch(color=CONTROLLER_COLORS["pi_d"], label="pi_D active"),
+               Patch(color=CONTROLLER_COLORS["pi_c"], label="pi_C active"), Patch(color="0.88", label="dance segment"),
+               Line2D([], [], marker="v", color=PUSH_COLOR, ls="none", label="push"),
+               Line2D([], [], marker="x", color="k", mew=2, ls="none", label="fall")]
+    fig.legend(handles=handles, loc="upper center", ncol=5, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-__all__ = ["TRACKING_ROWS", "markdown_tables", "plot_success", "plot_timelines", "switching_table", "tracking_table",
-           "write_json"]
+__all__ = ["FAILURE_KINDS", "TRACKING_ROWS", "failure_kind", "markdown_tables", "plot_success", "plot_timelines",
+           "switching_table", "tracking_table", "write_json"]
