@@ -4,6 +4,7 @@ Examples::
 
     bat-eval --suite heldout --modes fixed_d,fixed_c,schedule,heuristic,oracle --json results.json --plots out/
     bat-eval --suite train --modes oracle --dop data/dop_train          # D_Op; rerun to resume
+    bat-eval --suite train --modes oracle_blind --dop data/dop_train_blind   # the push-blind oracle's D_Op
     bat-eval --suite my_suite.yaml --modes schedule --limit 5 --workers 2
     bat-eval --suite heldout --modes schedule --engine ray --ray-address auto
     bat-eval --make-suites --seed 0 --out sim2sim/suites
@@ -27,7 +28,7 @@ from bat_deploy.errors import ConfigError
 from sim2sim.eval.jobs import default_workers, make_jobs, run_local, run_ray
 from sim2sim.eval.metrics import aggregate
 from sim2sim.eval.modes import MODE_NAMES
-from sim2sim.eval.oracle import OracleConfig, write_dop_index
+from sim2sim.eval.oracle import ORACLE_MODES, OracleConfig, oracle_config_for, write_dop_index
 from sim2sim.eval.report import (
     markdown_tables,
     plot_success,
@@ -84,8 +85,10 @@ def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
                           f"has {bad or modes!r}; expected names from {', '.join(MODE_NAMES)}")
     suite = load_suite(args.suite)
     cfg = OracleConfig(args.horizon, args.stride, args.gamma, args.temperature, args.alpha)
-    if args.dop is not None and "oracle" not in modes:
-        raise ConfigError("command line", "--dop", "needs the oracle mode in --modes (D_Op comes from the oracle)")
+    oracles = [m for m in modes if m in ORACLE_MODES]
+    if args.dop is not None and len(oracles) != 1:
+        raise ConfigError("command line", "--dop", f"needs exactly one of {', '.join(ORACLE_MODES)} in --modes "
+                          f"(D_Op comes from the oracle); got {oracles or 'none'}")
     jobs = make_jobs(suite, modes, cfg, str(args.dop) if args.dop else None, args.limit, args.seed)
     workers = args.workers or default_workers()
     con.print(f"suite [bold]{suite.name}[/bold] ({suite.split}, clock={suite.clock}): {len(jobs)} runs of "
@@ -116,7 +119,7 @@ def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
            "wall_s": round(time.perf_counter() - t0, 1),
            "modes": {m: {**agg[m], "runs": results[m]} for m in modes}}
     if args.dop is not None:
-        index = write_dop_index(args.dop, suite.name, cfg)
+        index = write_dop_index(args.dop, suite.name, oracle_config_for(oracles[0], cfg))
         con.print(f"D_Op: {len(index['sequences'])} sequences in {args.dop} (index.json)")
     if args.json is not None:
         write_json(args.json, doc)

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from sim2sim.eval.metrics import run_metrics
-from sim2sim.eval.oracle import OracleConfig, dop_done, read_dop, write_dop
+from sim2sim.eval.oracle import ORACLE_MODES, OracleConfig, dop_done, oracle_config_for, read_dop, write_dop
 from sim2sim.eval.suite import Suite, load_suite
 
 
@@ -55,8 +55,8 @@ def make_jobs(suite: Suite, modes: list[str], oracle: OracleConfig, dop_dir: str
     """Jobs for the first ``limit`` sequences of ``suite`` under each mode (oracle jobs first: longest)."""
     n = len(suite.sequences) if limit is None else min(limit, len(suite.sequences))
     cfg = tuple(asdict(oracle).items())
-    order = sorted(modes, key=lambda m: m != "oracle")
-    return [Job(str(Path(suite.source).resolve()), i, m, cfg, dop_dir if m == "oracle" else None, seed)
+    order = sorted(modes, key=lambda m: m not in ORACLE_MODES)
+    return [Job(str(Path(suite.source).resolve()), i, m, cfg, dop_dir if m in ORACLE_MODES else None, seed)
             for m in order for i in range(n)]
 
 
@@ -76,7 +76,7 @@ def execute(job: Job) -> dict[str, Any]:
 
     suite = _suite(job.suite_path)
     seq = suite.sequences[job.index]
-    cfg = job.oracle_cfg
+    cfg = oracle_config_for(job.mode, job.oracle_cfg) if job.mode in ORACLE_MODES else job.oracle_cfg
     if job.dop_dir is not None:
         path = dop_path(job.dop_dir, seq.name)
         if dop_done(path, cfg.digest()):
@@ -87,7 +87,7 @@ def execute(job: Job) -> dict[str, Any]:
     if job.dop_dir is not None:
         keep = ("t", "segment", "kind", "frame", "active", "label_raw", "label", "label_smooth", "p_soft", "p_smooth",
                 "values", "agg", "reward", "q", "dq", "q_ref", "action", "gyro", "projected_gravity",
-                "base_lin_vel_b", "cmd_vel", "policy_state")
+                "base_lin_vel_b", "cmd_vel", "policy_state", "motion_q", "motion_step")
         arrays = {k: np.asarray(out.arrays[k]) for k in keep if k in out.arrays}
         meta = {"sequence": seq.name, "suite": suite.name, "split": suite.split, "oracle": asdict(cfg),
                 "oracle_digest": cfg.digest(), "success": m["success"], "falls": m["falls"],

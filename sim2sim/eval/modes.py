@@ -16,7 +16,7 @@ from bat_deploy.switching import AGILE, STABLE, FixedMode, ScheduleMode
 from bat_deploy.tasks import TaskRunner
 from sim2sim.eval.reference import ClipReference
 
-MODE_NAMES = ("fixed_d", "fixed_c", "schedule", "heuristic", "oracle")
+MODE_NAMES = ("fixed_d", "fixed_c", "schedule", "heuristic", "oracle", "oracle_blind")
 """Decision modes ``bat-eval`` knows (learned modes join later)."""
 
 
@@ -94,6 +94,8 @@ def make_eval_mode(name: str, clip: ClipReference) -> Any:
         return HeuristicMode(clip)
     if name == "oracle":
         return LabelMode()
+    if name == "oracle_blind":
+        return LabelMode(name="oracle_blind")
     raise ValueError(f"unknown decision mode {name!r}; choose from {', '.join(MODE_NAMES)}")
 
 

@@ -2,7 +2,8 @@
 
 Every ``stride`` ticks of the closed loop the oracle saves the whole simulation (:class:`Snapshot`), runs
 each controller c in {pi_D, pi_C} for ``horizon`` ticks from there through the runtime's own loop
-(including scheduled pushes), and scores it with the switching reward (:mod:`sim2sim.eval.rewards`):
+(including scheduled pushes; the ``oracle_blind`` variant, ``future_pushes=False``, runs only a push
+already in progress and none that starts later), and scores it with the switching reward (:mod:`sim2sim.eval.rewards`):
 
     V_c(t) = sum_{k<H} gamma^k r_{t+k}      (a fall scores -fall_penalty and 0 afterwards)
     p*(t)  = softmax(V_D / tau, V_C / tau)  (soft target)
@@ -26,7 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,10 @@ class OracleConfig:
         alpha_thr: Stability gating threshold on Agg(t) = RMS joint speed (rad/s).
         smooth_s: Width of the centred moving average that smooths the soft targets offline (s).
         min_run_s: Shortest run of one label kept in the smoothed labels (s); shorter runs merge away.
+        future_pushes: Whether rollouts fire the sequence's pushes that have not started at the branch
+            point (True: the ``oracle`` mode, which foresees pushes up to the horizon; False: the
+            ``oracle_blind`` mode, whose rollouts only continue a push already in progress, so it reacts to
+            a push once felt, as a deployed switcher must).
     """
 
     horizon: int = 50
@@ -60,10 +65,24 @@ class OracleConfig:
     alpha_thr: float = 1.5
     smooth_s: float = 0.5
     min_run_s: float = 0.5
+    future_pushes: bool = True
 
     def digest(self) -> str:
-        """Short hash of the configuration (D_Op files record it; resumption checks it)."""
-        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:12]
+        """Short hash of the configuration (D_Op files record it; resumption checks it). ``future_pushes``
+        enters only when False, so D_Op made before the field existed keeps its digest."""
+        d = asdict(self)
+        if d["future_pushes"]:
+            del d["future_pushes"]
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+ORACLE_MODES = {"oracle": True, "oracle_blind": False}
+"""Decision modes driven by the sliding-horizon oracle -> whether their rollouts see future pushes."""
+
+
+def oracle_config_for(mode: str, cfg: OracleConfig) -> OracleConfig:
+    """``cfg`` with ``future_pushes`` set as decision mode ``mode`` (a key of :data:`ORACLE_MODES`) needs."""
+    return replace(cfg, future_pushes=ORACLE_MODES[mode])
 
 
 class _OpenGate:
@@ -230,6 +249,9 @@ DOP_FIELDS = {
     "base_lin_vel_b": "pelvis linear velocity (m/s, pelvis frame; simulator truth), (T, 3) float32",
     "cmd_vel": "reference velocity (vx, vy m/s heading frame, yaw rate rad/s), (T, 3) float32",
     "policy_state": "runtime policy state (dwell fraction, gate open, segment progress), (T, 3) float32",
+    "motion_q": "the runtime's motion context joint positions (what ref_joint_pos terms read this tick: the "
+                "tracker's previous reference, rad), (T, 29) float32",
+    "motion_step": "the task runner's tracker time step after this tick (clip frame), (T,) float32",
 }
 """Arrays of one D_Op sequence file (``<sequence>.npz``); ``meta`` holds a JSON string (sequence, suite,
 oracle config and its digest, success, falls)."""
@@ -279,5 +301,5 @@ def write_dop_index(folder: str | Path, suite: str, cfg: OracleConfig) -> dict[s
     return index
 
 
-__all__ = ["DOP_FIELDS", "DOP_SCHEMA", "OPEN_GATE", "OracleConfig", "SlidingHorizonOracle", "dop_done", "read_dop",
-           "smooth_labels", "write_dop", "write_dop_index"]
+__all__ = ["DOP_FIELDS", "DOP_SCHEMA", "OPEN_GATE", "ORACLE_MODES", "OracleConfig", "SlidingHorizonOracle", "dop_done",
+           "oracle_config_for", "read_dop", "smooth_labels", "write_dop", "write_dop_index"]

@@ -3,7 +3,7 @@
 The run is the deployment runtime's own loop (:class:`bat_deploy.runtime.Runtime`), started as in the
 sim2sim demo (elastic band until RUN, the scripted operator presses start and run). The per-tick callback
 fires due pushes, evaluates the switching reward, records the trace (preallocated arrays) and, for the
-``oracle`` mode, runs the sliding-horizon oracle. Nothing here re-implements the loop.
+``oracle`` and ``oracle_blind`` modes, runs the sliding-horizon oracle. Nothing here re-implements the loop.
 """
 
 from __future__ import annotations
@@ -17,7 +17,14 @@ import numpy as np
 from bat_deploy.bundle import Bundle, load_bundle
 from bat_deploy.runtime import RunConfig, Runtime, ScriptedOperator
 from sim2sim.eval.modes import ClockedTaskRunner, make_eval_mode
-from sim2sim.eval.oracle import OPEN_GATE, OracleConfig, SlidingHorizonOracle, smooth_labels
+from sim2sim.eval.oracle import (
+    OPEN_GATE,
+    ORACLE_MODES,
+    OracleConfig,
+    SlidingHorizonOracle,
+    oracle_config_for,
+    smooth_labels,
+)
 from sim2sim.eval.perturb import PushScheduler, SensorBackend, terrain_mjcf
 from sim2sim.eval.reference import ClipReference, clip_reference
 from sim2sim.eval.rewards import RewardConfig, TickReward
@@ -60,7 +67,8 @@ class Trace:
             "base_lin_vel_b": np.zeros((c, 3), f4), "cmd_vel": np.zeros((c, 3), f4), "vel": np.zeros((c, 3), f4),
             "policy_state": np.zeros((c, 3), f4), "agg": np.zeros(c, f4), "fallen": np.zeros(c, bool),
             "label_raw": np.zeros(c, np.int8), "label": np.zeros(c, np.int8), "p_soft": np.zeros((c, 2), f4),
-            "values": np.full((c, 2), np.nan, f4),
+            "values": np.full((c, 2), np.nan, f4), "motion_q": np.zeros((c, n), f4),
+            "motion_step": np.zeros(c, f4),
         }
 
     def record(self, rt: Any, rw: TickReward, oracle: SlidingHorizonOracle | None) -> None:
@@ -87,6 +95,8 @@ class Trace:
         a["vel"][i] = rw.v
         a["policy_state"][i] = rt.ctx.policy_state
         a["agg"][i] = rt.gate.joint_speed_rms
+        a["motion_q"][i] = rt.ctx.motion.joint_pos
+        a["motion_step"][i] = rt.task_runner.frame
         a["fallen"][i] = rw.fallen
         if oracle is not None:
             a["label_raw"][i] = oracle.raw
@@ -144,12 +154,15 @@ def run_sequence(seq: Sequence, mode_name: str, *, clock: str = "time", bundle_p
     mode = make_eval_mode(mode_name, clip)
     reward = TickReward(clip, bundle.robot.default_pose, reward_cfg)
     pushes = PushScheduler(seq.pushes)
-    oracle = SlidingHorizonOracle(oracle_cfg or OracleConfig(), reward, mode) if mode_name == "oracle" else None
+    oracle = None
+    if mode_name in ORACLE_MODES:
+        oracle = SlidingHorizonOracle(oracle_config_for(mode_name, oracle_cfg or OracleConfig()), reward, mode)
     capacity = int((seq.task.duration_s + slack_s + START_S) / bundle.control_dt) + 10
     trace = Trace(capacity, bundle.robot.num_joints)
 
     def on_tick(rt: Runtime) -> None:
-        pushes.on_tick(rt)
+        if oracle is None or not oracle.in_rollout or oracle.cfg.future_pushes:
+            pushes.on_tick(rt)  # a blind oracle's rollouts fire no push (one in progress continues in physics)
         if rt.run_t0 is None:
             return
         reward.step(rt)
