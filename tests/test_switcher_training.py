@@ -53,3 +53,51 @@ def test_dop_needs_exactly_one_oracle_mode() -> None:
     base = OracleConfig()
     assert oracle_config_for("oracle", base).digest() == base.digest()  # old D_Op keeps its digest
     assert oracle_config_for("oracle_blind", base).digest() != base.digest()
+
+
+def test_offline_switcher_inputs_equal_what_the_runtime_builds_online(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A real closed-loop run (stand, a dance phrase, a walk) with the switcher's two observation builders
+    (specs ``bat_pi_sw`` and ``paper_op_vqvae``) built online where the switcher decides (just before the
+    switcher's step; reset at the first RUN tick): the offline rows rebuilt from the recorded trace are
+    the same numbers at every tick (pi_sw from tick 5 on: its first steps hold the start-up tick's action
+    and policy state, which the trace does not record)."""
+    from bat_deploy.observations.builder import ObservationBuilder
+    from bat_deploy.observations.context import ControllerState
+    from bat_deploy.runtime import Runtime
+    from bat_deploy.spec import builtin_spec
+    from export.train.dataset import motion_windows, sw_observations, sw_step_features, window_frames
+    from sim2sim.eval import runner
+
+    online: list[tuple[np.ndarray, np.ndarray]] = []
+
+    class Hooked(Runtime):
+        def __init__(self, *args: object, **kw: object) -> None:
+            super().__init__(*args, **kw)
+            builders = [ObservationBuilder(builtin_spec(n), self.joints, self.ctx, ControllerState(29, {}, 0.0))
+                        for n in ("bat_pi_sw", "paper_op_vqvae")]
+            step = self.switcher.step
+
+            def observe_then_step(desired: int) -> int | None:
+                for b in builders:
+                    b.reset() if not online else b.build()
+                online.append((builders[0].out.copy(), builders[1].out.copy()))
+                return step(desired)
+
+            self.switcher.step = observe_then_step
+
+    monkeypatch.setattr(runner, "Runtime", Hooked)
+    doc = {"name": "mix", "segments": [{"kind": "stand", "duration_s": 0.6}, {"kind": "dance", "frames": [900, 960]},
+                                       {"kind": "walk", "duration_s": 0.8, "vx": 0.4}]}
+    out = run_sequence(parse_sequence(doc, "test", "sequences[0]", 0.02, 6574), "schedule", slack_s=0.3)
+    a = out.arrays
+    t = np.arange(a["t"].size)
+    assert len(online) == t.size > 100 and set(a["kind"].tolist()) == {0, 1, 2}
+    sw_on = np.stack([o[0] for o in online])
+    win_on = np.stack([o[1] for o in online])
+    from bat_deploy.bundle import load_bundle
+
+    sw_off = sw_observations(sw_step_features(a, load_bundle().robot.default_pose), t)
+    win_off = motion_windows(window_frames(a["motion_q"]), t)
+    np.testing.assert_allclose(win_off, win_on, atol=1e-6)
+    np.testing.assert_allclose(sw_off[5:], sw_on[5:], atol=1e-5)
+    assert np.abs(win_on[:, :7]).max() == 0.0  # the root terms the runtime leaves at their defaults

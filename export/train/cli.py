@@ -1,0 +1,241 @@
+"""``python -m export.train``: D_Op (resumable) -> Op-VQ-VAE, baselines, LSTM predictors, pi_sw -> fusion
+calibration -> ``bat-export switcher`` bundle, figures and the switching-accuracy table.
+
+Example (what produced ``bat_deploy/data/switcher/``)::
+
+    python -m export.train --dop /work/data/dop_train_blind --n-train 300 \\
+        --heldout-dop /work/data/dop_heldout_blind --out /work/data/switcher_run \\
+        --bundle bat_deploy/data/switcher --docs docs --seeds 0,1,2
+
+Steps: (1) unless ``--skip-dop``: the extended train suite (``export.train.suites``) and its D_Op with the
+push-blind oracle (``bat-eval --modes oracle_blind --dop``, resumable), and the held-out D_Op when
+``--heldout-dop`` is given (used ONLY for the accuracy table); (2) per seed: Op-VQ-VAE and vanilla
+VQ-VAE, then the three LSTM option predictors; (3) pi_sw by behaviour cloning (first seed); (4) fusion
+calibration on train, delta on validation; (5) export with the first seed's models; (6) figures, tables.
+Everything runs on CPU with ``--threads`` torch threads and is seeded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bat_deploy.bundle import load_bundle
+from export.train.calibrate import (
+    Decisions,
+    choose_delta,
+    fusion_report,
+    train_calibration,
+    write_calibration_data,
+)
+from export.train.dataset import Sequence, dop_summary, load_dop, save_json
+from export.train.figures import plot_delta_sweep, plot_learning_curves, plot_token_separation, token_separation
+from export.train.option_predictor import LSTMConfig, accuracy, train_lstm
+from export.train.pi_sw import PiSwConfig, SwRows, logits_of, train_pi_sw
+from export.train.vqvae import VQVAE, TickRows, VQConfig, train_vqvae
+
+MODELS = ("op_vqvae", "vqvae", "raw")
+TITLES = {"op_vqvae": "Op-VQ-VAE", "vqvae": "VQ-VAE", "raw": "Raw Motion"}
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m export.train", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dop", type=Path, required=True, help="train D_Op folder (built here unless --skip-dop)")
+    p.add_argument("--n-train", type=int, default=300, help="train sequences (the built-in 60 + more, same draw)")
+    p.add_argument("--heldout-dop", type=Path, help="held-out D_Op folder (accuracy table only)")
+    p.add_argument("--heldout-limit", type=int, default=None, help="only the first N held-out sequences")
+    p.add_argument("--skip-dop", action="store_true", help="use the D_Op folders as they are")
+    p.add_argument("--workers", type=int, default=1, help="bat-eval processes for D_Op")
+    p.add_argument("--out", type=Path, required=True, help="run folder (models, histories, calibration data)")
+    p.add_argument("--bundle", type=Path, help="export the switcher into this bundle folder (replaced)")
+    p.add_argument("--docs", type=Path, help="also write the figures and the table into this folder")
+    p.add_argument("--seeds", default="0,1,2")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--val-every", type=int, default=5, help="every N-th train sequence is validation")
+    p.add_argument("--vq-steps", type=int, default=VQConfig.steps)
+    p.add_argument("--lstm-epochs", type=int, default=LSTMConfig.epochs)
+    p.add_argument("--pi-sw-steps", type=int, default=PiSwConfig.steps)
+    p.add_argument("--kl-window", type=int, default=25, help="decisions in the recent-token histogram")
+    p.add_argument("--kl-smoothing", type=float, default=0.5)
+    p.add_argument("--limit", type=int, help="only the first N train sequences (smoke runs)")
+    return p
+
+
+def build_dop(a: argparse.Namespace) -> None:
+    """Extended train suite + its oracle_blind D_Op; held-out D_Op (resumable: bat-eval keeps done files)."""
+    from export.train.suites import write_extended_train_suite
+    from sim2sim.eval.cli import main as bat_eval
+
+    suite = write_extended_train_suite(a.dop.parent / "suites" / "train_ext.yaml", a.n_train)
+    argv = ["--suite", str(suite), "--modes", "oracle_blind", "--dop", str(a.dop), "--workers", str(a.workers)]
+    if bat_eval(argv) != 0:
+        raise SystemExit("D_Op generation failed")
+    if a.heldout_dop is not None:
+        argv = ["--suite", "heldout", "--modes", "oracle_blind", "--dop", str(a.heldout_dop), "--workers",
+                str(a.workers)] + (["--limit", str(a.heldout_limit)] if a.heldout_limit else [])
+        if bat_eval(argv) != 0:
+            raise SystemExit("held-out D_Op generation failed")
+
+
+def _decision_feats(model: VQVAE | None, rows: TickRows, seqs: list[Sequence]) -> tuple[list, list, np.ndarray,
+                                                                                        np.ndarray]:
+    """Per sequence: LSTM features at decisions (tokens, or raw windows when ``model`` is None) and labels;
+    plus all tokens and option logits (row order of ``rows``)."""
+    windows = rows.windows()
+    if model is None:
+        feats, toks, logits = windows.astype(np.float32), None, None
+    else:
+        toks, logits = model.encode(windows)
+        feats = toks
+    per, labels = [], []
+    for i in range(len(seqs)):
+        m = rows.seq_id == i
+        per.append(feats[m])
+        labels.append(rows.label[m])
+    return per, labels, toks, logits
+
+
+def _ms(v: list[float]) -> str:
+    return f"{100 * np.mean(v):.2f} ({100 * np.std(v):.2f})"
+
+
+def accuracy_markdown(acc: dict[str, dict[str, list[float]]], splits: list[str], head: dict, seeds: list[int],
+                      summary: dict) -> str:
+    """The switching-accuracy table (mean (std) over seeds, %) as Markdown."""
+    names = {"train": "Train Dataset", "val": "Validation (from train)", "heldout": "Test Dataset (held-out)"}
+    lines = [f"Switching prediction accuracy (%), LSTM option predictors, mean (std) over seeds {seeds}; ground "
+             "truth: the oracle_blind labels (D_Op `label_smooth`) at every decision (5 Hz).", "",
+             "| | " + " | ".join(TITLES[m] for m in MODELS) + " |", "|---|" + "---:|" * len(MODELS)]
+    for sp in splits:
+        lines.append(f"| {names[sp]} | " + " | ".join(_ms(acc[m][sp]) for m in MODELS) + " |")
+    lines += ["", "Per-window option head p_phi(c | z) (no recurrence; what the fusion uses), same seeds:", "",
+              "| | Op-VQ-VAE head | VQ-VAE head (probe) |", "|---|---:|---:|"]
+    for sp in splits:
+        lines.append(f"| {names[sp]} | {_ms(head['op_vqvae'][sp])} | {_ms(head['vqvae'][sp])} |")
+    lines += ["", "Data: " + ", ".join(f"{sp} {d['sequences']} sequences / {d['decisions']} decisions "
+                                       f"(pi_C {100 * d['frac_pi_c']:.1f}% of ticks)" for sp, d in summary.items())]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = _parser().parse_args(argv)
+    torch.set_num_threads(a.threads)
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+    if not a.skip_dop:
+        build_dop(a)
+        timings["dop_s"] = round(time.perf_counter() - t_start, 1)
+    seeds = [int(s) for s in a.seeds.split(",")]
+    default_pose = load_bundle().robot.default_pose
+    seqs = load_dop(a.dop, default_pose, val_every=a.val_every, limit=a.limit)
+    if a.heldout_dop is not None:
+        seqs += load_dop(a.heldout_dop, default_pose, split="heldout", limit=a.heldout_limit)
+    by = {sp: [s for s in seqs if s.split == sp] for sp in ("train", "val", "heldout")}
+    splits = [sp for sp in ("train", "val", "heldout") if by[sp]]
+    summary = dop_summary(seqs)
+    print("D_Op:", json.dumps(summary))
+    a.out.mkdir(parents=True, exist_ok=True)
+    train_rows = TickRows(by["train"])
+    dec = {sp: TickRows(by[sp], decision_only=True) for sp in splits}
+    vq_cfg = replace(VQConfig(), steps=a.vq_steps)
+    lstm_cfg = replace(LSTMConfig(), epochs=a.lstm_epochs)
+    acc: dict[str, dict[str, list[float]]] = {m: {sp: [] for sp in splits} for m in MODELS}
+    head: dict[str, dict[str, list[float]]] = {m: {sp: [] for sp in splits} for m in ("op_vqvae", "vqvae")}
+    vq_hist: dict[str, list[dict]] = {"op_vqvae": [], "vqvae": []}
+    lstm_hist: dict[str, list[dict]] = {m: [] for m in MODELS}
+    first: dict[str, VQVAE] = {}
+    sep: dict[str, dict] = {}
+    t0 = time.perf_counter()
+    for seed in seeds:
+        for name in MODELS:
+            model = None
+            if name != "raw":
+                cfg = vq_cfg if name == "op_vqvae" else replace(vq_cfg, lambda_opt=0.0)
+                model, h = train_vqvae(train_rows, dec["val"], cfg, seed, name)
+                vq_hist[name].append(h)
+                torch.save(model.state_dict(), a.out / f"{name}_seed{seed}.pt")
+                if seed == seeds[0]:
+                    first[name] = model
+            feats = {sp: _decision_feats(model, dec[sp], by[sp]) for sp in splits}
+            if model is not None:
+                for sp in splits:
+                    head[name][sp].append(float(np.mean(feats[sp][3].argmax(1) == dec[sp].label)))
+                if seed == seeds[0]:
+                    sep[name] = token_separation(feats["train"][2], dec["train"].label)
+            lstm, h = train_lstm(feats["train"][0], feats["train"][1], feats["val"][0], feats["val"][1], lstm_cfg,
+                                 seed, None if model is None else vq_cfg.codebook_size, f"LSTM on {name}")
+            lstm_hist[name].append(h)
+            for sp in splits:
+                acc[name][sp].append(accuracy(lstm, feats[sp][0], feats[sp][1]))
+            print(f"seed {seed} {name}: " + ", ".join(f"{sp} {acc[name][sp][-1]:.3f}" for sp in splits))
+    timings["option_models_s"] = round(time.perf_counter() - t0, 1)
+
+    # ---- pi_sw (first seed) and the fusion calibration
+    t0 = time.perf_counter()
+    sw_cfg = replace(PiSwConfig(), steps=a.pi_sw_steps)
+    sw_train = SwRows(by["train"], tick_stride=2)
+    sw_dec = {sp: SwRows(by[sp], decision_only=True) for sp in splits}
+    pi_sw, sw_hist = train_pi_sw(sw_train, sw_dec["val"], sw_cfg, seeds[0])
+    torch.save(pi_sw.state_dict(), a.out / "pi_sw.pt")
+    timings["pi_sw_s"] = round(time.perf_counter() - t0, 1)
+    op = first["op_vqvae"]
+    decisions = {}
+    for sp in splits:
+        toks, logits = op.encode(dec[sp].windows())
+        decisions[sp] = Decisions(sw_dec[sp].obs, dec[sp].windows().astype(np.float32),
+                                  logits_of(pi_sw, sw_dec[sp].obs), logits, toks, dec[sp].seq_id, dec[sp].label)
+    cal = train_calibration(decisions["train"], a.kl_window, a.kl_smoothing, vq_cfg.codebook_size)
+    delta, sweep = choose_delta(decisions["val"], cal)
+    cal = replace(cal, delta=delta)
+    fusion = {sp: fusion_report(decisions[sp], cal) for sp in splits}
+    print(f"delta {delta:.2f} (validation); " + "; ".join(
+        f"{sp}: pi_sw {r['pi_sw']:.3f} head {r['option_head']:.3f} fused {r['fused']:.3f}" for sp, r in fusion.items()))
+    cal_data = write_calibration_data(a.out / "calibration_data.npz", decisions["train"])
+
+    # ---- export
+    if a.bundle is not None:
+        from export.switcher import OptionModel, export_switcher
+
+        if a.bundle.exists():
+            shutil.rmtree(a.bundle)
+        om = OptionModel(op.encoder, op.codebook.detach(), op.head, op.norm.mean.reshape(-1), op.norm.std.reshape(-1))
+        r = export_switcher(pi_sw, om, a.bundle, cal_data, sw_spec="bat_pi_sw", option_spec="paper_op_vqvae",
+                            kl_window=a.kl_window, kl_smoothing=a.kl_smoothing, delta=delta)
+        for rep in r.reports:
+            print(f"parity OK  {rep.summary()}")
+        print(f"wrote {r.manifest}")
+
+    # ---- figures and tables
+    outs = [a.out] + ([a.docs] if a.docs is not None else [])
+    md = accuracy_markdown(acc, splits, head, seeds, summary)
+    for d in outs:
+        plot_learning_curves(vq_hist, lstm_hist, sw_hist, d / "switcher_learning_curves.png")
+        n_d, n_c = int((dec["train"].label == 0).sum()), int((dec["train"].label == 1).sum())
+        plot_token_separation([("vanilla VQ-VAE", sep["vqvae"]), ("Op-VQ-VAE", sep["op_vqvae"])],
+                              d / "switcher_token_separation.png", n_d, n_c)
+        (d / "switcher_accuracy.md").write_text(md)
+    plot_delta_sweep(sweep, delta, a.out / "fusion_delta.png")
+    timings["total_s"] = round(time.perf_counter() - t_start, 1)
+    save_json(a.out / "results.json", {
+        "dop": summary, "seeds": seeds, "accuracy": acc, "option_head_accuracy": head, "fusion": fusion,
+        "delta": delta, "delta_sweep": sweep, "token_separation": {k: {kk: v for kk, v in s.items() if kk != "seqs"}
+                                                                    for k, s in sep.items()},
+        "timings": timings, "vq_config": vq_hist["op_vqvae"][0]["config"], "pi_sw": {
+            "best_val_bc": sw_hist["best_val_bc"], "config": sw_hist["config"]},
+        "lstm_config": lstm_cfg.__dict__, "argv": sys.argv[1:] if argv is None else argv})
+    print(md)
+    print("timings:", json.dumps(timings))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,124 @@
+"""pi_sw: the switching policy, a small MLP with two logits, trained by behaviour cloning on D_Op.
+
+Input: the ``bat_pi_sw`` observation (5 stacked steps, 635 values; see :mod:`export.train.dataset`),
+normalised with training statistics folded into the graph. Loss: the paper's BC term
+L_BC = -E[sum_c p~_t(c) log pi_sw(c | o_t)] with the smoothed soft targets p~ (D_Op ``p_smooth``), over
+every RUN tick of the training sequences. The epoch-free loop keeps the parameters with the lowest
+validation L_BC. (The paper then refines with discrete PPO and a cosine-decayed BC weight; that stage is
+not run here.)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from export.train.common import Normalize, norm_stats, progress, seed_everything
+from export.train.dataset import Sequence, sw_observations
+
+
+@dataclass(frozen=True)
+class PiSwConfig:
+    """Attributes: hidden (layer widths), steps, batch, lr, weight_decay, eval_every (steps)."""
+
+    hidden: tuple[int, ...] = (256, 128)
+    steps: int = 3000
+    batch: int = 512
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    eval_every: int = 100
+
+
+class PiSw(nn.Module):
+    """(1, 635) observation -> (1, 2) logits (pi_D, pi_C); normalisation inside."""
+
+    def __init__(self, cfg: PiSwConfig, mean: np.ndarray, std: np.ndarray) -> None:
+        super().__init__()
+        layers: list[nn.Module] = [Normalize(mean, std)]
+        d = mean.size
+        for h in cfg.hidden:
+            layers += [nn.Linear(d, h), nn.ELU()]
+            d = h
+        layers.append(nn.Linear(d, 2))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+
+class SwRows:
+    """pi_sw rows of some sequences: every ``tick_stride``-th tick, or decision ticks only."""
+
+    def __init__(self, seqs: list[Sequence], decision_only: bool = False, tick_stride: int = 1) -> None:
+        obs, soft, label, seq_id = [], [], [], []
+        for i, s in enumerate(seqs):
+            t = s.decision_ticks() if decision_only else np.arange(0, s.ticks, tick_stride)
+            obs.append(sw_observations(s.sw_steps, t))
+            soft.append(s.p_soft[t])
+            label.append(s.label[t])
+            seq_id.append(np.full(len(t), i))
+        self.obs = np.concatenate(obs).astype(np.float32)
+        self.soft = np.concatenate(soft)
+        self.label = np.concatenate(label)
+        self.seq_id = np.concatenate(seq_id)
+
+
+def bc_loss(logits: torch.Tensor, soft: torch.Tensor) -> torch.Tensor:
+    """L_BC = -sum_c p~(c) log pi_sw(c | o), batch mean."""
+    return -(soft * torch.log_softmax(logits, dim=-1)).sum(-1).mean()
+
+
+@torch.no_grad()
+def logits_of(model: PiSw, obs: np.ndarray, batch: int = 8192) -> np.ndarray:
+    """Logits (N, 2) of observations (N, 635)."""
+    model.eval()
+    return np.concatenate([model(torch.as_tensor(obs[i:i + batch])).numpy() for i in range(0, len(obs), batch)])
+
+
+def train_pi_sw(train: SwRows, val: SwRows, cfg: PiSwConfig, seed: int) -> tuple[PiSw, dict]:
+    """Behaviour cloning; returns the model with the best validation L_BC and the history."""
+    gen = seed_everything(seed)
+    mean, std = norm_stats(train.obs)
+    model = PiSw(cfg, mean, std)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
+    x, p = torch.as_tensor(train.obs), torch.as_tensor(train.soft)
+    vx, vp, vy = torch.as_tensor(val.obs), torch.as_tensor(val.soft), torch.as_tensor(val.label)
+    hist: dict = {"step": [], "train_bc": [], "val_step": [], "val_bc": [], "val_acc": []}
+    best, best_state = np.inf, None
+    t0 = time.perf_counter()
+    with progress(f"pi_sw BC (seed {seed})", cfg.steps) as advance:
+        for step in range(1, cfg.steps + 1):
+            model.train()
+            rows = torch.randint(0, len(x), (cfg.batch,), generator=gen)
+            loss = bc_loss(model(x[rows]), p[rows])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            if step % 10 == 0:
+                hist["step"].append(step)
+                hist["train_bc"].append(float(loss))
+            if step % cfg.eval_every == 0 or step == cfg.steps:
+                model.eval()
+                with torch.no_grad():
+                    vl = model(vx)
+                    vbc = float(bc_loss(vl, vp))
+                    acc = float((vl.argmax(1) == vy).float().mean())
+                hist["val_step"].append(step)
+                hist["val_bc"].append(vbc)
+                hist["val_acc"].append(acc)
+                if vbc < best:
+                    best, best_state = vbc, {k: v.clone() for k, v in model.state_dict().items()}
+                advance(0, f"val BC {vbc:.3f} acc {acc:.3f}")
+            advance()
+    model.load_state_dict(best_state)
+    model.eval()
+    hist["best_val_bc"] = best
+    hist["wall_s"] = round(time.perf_counter() - t0, 1)
+    hist["config"] = asdict(cfg)
+    return model, hist
