@@ -101,3 +101,117 @@ def test_offline_switcher_inputs_equal_what_the_runtime_builds_online(monkeypatc
     np.testing.assert_allclose(win_off, win_on, atol=1e-6)
     np.testing.assert_allclose(sw_off[5:], sw_on[5:], atol=1e-5)
     assert np.abs(win_on[:, :7]).max() == 0.0  # the root terms the runtime leaves at their defaults
+
+
+# ------------------------------------------------------------------ training pieces on tiny synthetic data
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Training tests use one CPU thread (as ``python -m export.train --threads 1``): no oversubscription."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _synthetic_sequences(n: int = 6, ticks: int = 320, seed: int = 0) -> list:
+    """Sequences whose reference alternates between a still pose (label pi_D) and a fast oscillation of
+    the arms (label pi_C), in blocks of 80 ticks; the pi_sw steps carry the label in c_prev with noise."""
+    from export.train.dataset import SW_STEP_DIM, Sequence, window_frames
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        label = ((np.arange(ticks) // 80 + i) % 2).astype(np.int64)
+        q = rng.normal(0, 0.01, (ticks, 29))
+        q[:, 15:] += (label[:, None] * np.sin(np.arange(ticks) * 0.8)[:, None] * 0.8)
+        steps = rng.normal(0, 1, (ticks, SW_STEP_DIM)).astype(np.float32)
+        steps[:, 93:95] = np.eye(2)[label]
+        soft = np.where(label[:, None] == 1, [0.1, 0.9], [0.9, 0.1]).astype(np.float32)
+        out.append(Sequence(f"s{i}", "val" if i == n - 1 else "train", window_frames(q.astype(np.float32)), steps,
+                            label, soft, np.full(ticks, 2, np.int8)))
+    return out
+
+
+def test_op_vqvae_lstm_and_pi_sw_learn_a_separable_toy_problem_and_export_as_a_switcher(tmp_path) -> None:
+    """Op-VQ-VAE's option head and pi_sw reach > 90% on held-back toy data, the LSTM on its tokens > 80%; the
+    models export through ``bat-export switcher`` into a bundle whose switcher section loads."""
+    from bat_deploy.bundle import MANIFEST_NAME, load_switcher
+    from bat_deploy.spec import load_yaml
+    from export.switcher import OptionModel, export_switcher
+    from export.train.calibrate import Decisions, choose_delta, train_calibration, write_calibration_data
+    from export.train.option_predictor import LSTMConfig, accuracy, train_lstm
+    from export.train.pi_sw import PiSwConfig, SwRows, logits_of, train_pi_sw
+    from export.train.vqvae import TickRows, VQConfig, train_vqvae
+    from robot_configs import get_robot
+
+    seqs = _synthetic_sequences()
+    train = [s for s in seqs if s.split == "train"]
+    val = [s for s in seqs if s.split == "val"]
+    rows, vrows = TickRows(train), TickRows(val, decision_only=True)
+    cfg = VQConfig(codebook_size=16, hidden=32, steps=150, batch=128, reseed_every=50)
+    model, hist = train_vqvae(rows, vrows, cfg, seed=0, eval_every=50)
+    assert hist["val_head_acc"][-1] > 0.9
+    toks, logits = model.encode(vrows.windows())
+    assert toks.shape == (len(vrows), 4) and toks.min() >= 0 and toks.max() < 16
+    feats = [model.encode(TickRows([s], decision_only=True).windows())[0] for s in train]
+    labels = [s.label[s.decision_ticks()] for s in train]
+    vfeats, vlabels = [toks], [vrows.label]
+    lstm, _ = train_lstm(feats, labels, vfeats, vlabels, LSTMConfig(epochs=15, batch=4), seed=0, codebook_size=16)
+    assert accuracy(lstm, vfeats, vlabels) > 0.8  # chance is 0.5; the decision after each change lags
+    sw_rows, sw_val = SwRows(train), SwRows(val, decision_only=True)
+    pi_sw, _ = train_pi_sw(sw_rows, sw_val, PiSwConfig(hidden=(32,), steps=150, batch=128, eval_every=50), seed=0)
+    assert float(np.mean(logits_of(pi_sw, sw_val.obs).argmax(1) == sw_val.label)) > 0.9
+
+    dec = TickRows(train, decision_only=True)
+    sw_dec = SwRows(train, decision_only=True)
+    d = Decisions(sw_dec.obs, dec.windows(), logits_of(pi_sw, sw_dec.obs), *reversed(model.encode(dec.windows())),
+                  dec.seq_id, dec.label)
+    cal = train_calibration(d, kl_window=5, kl_smoothing=0.5, codebook_size=16)
+    vd = Decisions(sw_val.obs, vrows.windows(), logits_of(pi_sw, sw_val.obs), logits, toks, vrows.seq_id, vrows.label)
+    delta, _ = choose_delta(vd, cal)
+    om = OptionModel(model.encoder, model.codebook.detach(), model.head, model.norm.mean.reshape(-1),
+                     model.norm.std.reshape(-1))
+    r = export_switcher(pi_sw, om, tmp_path / "bundle", write_calibration_data(tmp_path / "cal.npz", d),
+                        sw_spec="bat_pi_sw", option_spec="paper_op_vqvae", kl_window=5, delta=delta, n_random=20)
+    assert all(rep.passed for rep in r.reports)
+    section = load_yaml(tmp_path / "bundle" / MANIFEST_NAME)["switcher"]
+    entry = load_switcher(section, tmp_path / "bundle", tmp_path / "bundle" / MANIFEST_NAME, get_robot("g1_29dof"))
+    assert entry.codebook_size == 16 and entry.calibration.delta == delta
+    assert entry.pi_sw_spec.name == "bat_pi_sw" and entry.option_spec.obs_input.shape == (1, 576)
+
+
+def test_delta_on_validation_trusts_pi_sw_where_it_is_sure_and_the_option_head_elsewhere() -> None:
+    """Hand-set logits: pi_sw is confident and right on half the decisions and unsure and wrong on the rest;
+    the option head is equally confident everywhere, wrong on the first half and right on the second. Only
+    pi_sw's entropy moves Omega, and the delta chosen routes each half to the model that is right."""
+    from bat_deploy.fusion import FusionCalibration
+    from export.train.calibrate import Decisions, choose_delta, fusion_report
+
+    n = 200
+    label = np.tile([0, 1], n // 2)
+    sure = np.arange(n) < n // 2
+    sw = np.where(sure[:, None], np.eye(2)[label] * 6.0, np.eye(2)[1 - label] * 0.2)
+    head = np.where(sure[:, None], np.eye(2)[1 - label] * 2.0, np.eye(2)[label] * 2.0)
+    tokens = np.zeros((n, 4), dtype=np.int64)
+    d = Decisions(np.zeros((n, 1)), np.zeros((n, 1)), sw, head, tokens, np.zeros(n, np.int64), label)
+    pct = np.arange(101.0)
+    tables = {"pi_sw_entropy": np.linspace(0.0, np.log(2), 101), "token_kl": np.linspace(0.0, 1.0, 101),
+              "option_entropy": np.linspace(0.0, np.log(2), 101)}
+    cal = FusionCalibration(pct, tables, np.ones(3), np.full(4, 0.25), 5, 0.5, 0.5)
+    delta, sweep = choose_delta(d, cal)
+    rep = fusion_report(d, FusionCalibration(pct, tables, np.ones(3), np.full(4, 0.25), 5, 0.5, delta))
+    assert rep["fused"] == 1.0 > rep["pi_sw"] == rep["option_head"] == 0.5
+    assert rep["trust_pi_sw"] == 0.5
+    assert max(sweep["val_acc"]) == 1.0
+
+
+def test_token_separation_counts_controller_specific_and_shared_sequences() -> None:
+    from export.train.figures import token_separation
+
+    tokens = np.array([[0, 0, 0, 0], [0, 0, 0, 0], [1, 1, 1, 1], [2, 2, 2, 2], [2, 2, 2, 2]])
+    labels = np.array([0, 0, 1, 0, 1])
+    sep = token_separation(tokens, labels)
+    assert (sep["d_only"], sep["c_only"], sep["shared"]) == (1, 1, 1)
+    assert sep["shared_mass"] == pytest.approx(2 / 5) and sep["purity"] == pytest.approx(4 / 5)

@@ -35,6 +35,7 @@ def plot_token_separation(panels: list[tuple[str, dict]], path: Path, n_d: int, 
     coloured pi_D-only / pi_C-only / shared; one panel per model."""
     fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.8), squeeze=False)
     floor = 0.3 / max(n_d, n_c)
+    biggest = max((d + c for _, sep in panels for _, d, c in sep["seqs"]), default=1)
     for ax, (title, sep) in zip(axes[0], panels, strict=True):
         for cat, color in (("d_only", "tab:blue"), ("c_only", "tab:red"), ("shared", "tab:gray")):
             pts = [(d / n_d, c / n_c, d + c) for _, d, c in sep["seqs"]
@@ -43,7 +44,7 @@ def plot_token_separation(panels: list[tuple[str, dict]], path: Path, n_d: int, 
                 continue
             x, y, s = (np.array(v, dtype=float) for v in zip(*pts, strict=True))
             label = {"d_only": "pi_D only", "c_only": "pi_C only", "shared": "shared"}[cat]
-            ax.scatter(np.maximum(x, floor), np.maximum(y, floor), s=8 + 400 * s / s.max(), alpha=0.5, c=color,
+            ax.scatter(np.maximum(x, floor), np.maximum(y, floor), s=8 + 400 * s / biggest, alpha=0.5, c=color,
                        edgecolors="none", label=f"{label} ({sep[cat]})")
         ax.set_xscale("log")
         ax.set_yscale("log")

@@ -102,7 +102,7 @@ def train_pi_sw(train: SwRows, val: SwRows, cfg: PiSwConfig, seed: int) -> tuple
             sched.step()
             if step % 10 == 0:
                 hist["step"].append(step)
-                hist["train_bc"].append(float(loss))
+                hist["train_bc"].append(float(loss.detach()))
             if step % cfg.eval_every == 0 or step == cfg.steps:
                 model.eval()
                 with torch.no_grad():
