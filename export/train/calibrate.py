@@ -46,13 +46,15 @@ def fused_choice(d: Decisions, omega: np.ndarray, delta: float) -> np.ndarray:
 
 
 def choose_delta(val: Decisions, cal: FusionCalibration) -> tuple[float, dict[str, list[float]]]:
-    """delta maximising validation agreement with the oracle (grid: 0, 0.02, ..., 1; ties: the largest,
-    which trusts pi_sw most). Returns delta and the sweep."""
+    """delta maximising validation agreement with the oracle (grid: 0, 0.02, ..., 1). Ties: the smallest,
+    which keeps the p_phi fallback for the most uncertain decisions wherever that costs nothing on
+    validation (the fallback exists for out-of-distribution inputs, which validation does not hold).
+    Returns delta and the sweep."""
     omega = signals_of(val, cal)["omega"]
     grid = np.round(np.linspace(0.0, 1.0, 51), 4)
     acc = [float(np.mean(fused_choice(val, omega, float(g)) == val.label)) for g in grid]
     best = max(acc)
-    delta = float(max(g for g, a in zip(grid, acc, strict=True) if a >= best - 1e-12))
+    delta = float(min(g for g, a in zip(grid, acc, strict=True) if a >= best - 1e-12))
     return delta, {"delta": grid.tolist(), "val_acc": acc}
 
 

@@ -109,7 +109,7 @@ def _ms(v: list[float]) -> str:
 
 
 def accuracy_markdown(acc: dict[str, dict[str, list[float]]], splits: list[str], head: dict, seeds: list[int],
-                      summary: dict) -> str:
+                      summary: dict, schedule: dict[str, float] | None = None, fusion: dict | None = None) -> str:
     """The switching-accuracy table (mean (std) over seeds, %) as Markdown."""
     names = {"train": "Train Dataset", "val": "Validation (from train)", "heldout": "Test Dataset (held-out)"}
     lines = [f"Switching prediction accuracy (%), LSTM option predictors, mean (std) over seeds {seeds}; ground "
@@ -121,6 +121,18 @@ def accuracy_markdown(acc: dict[str, dict[str, list[float]]], splits: list[str],
               "| | Op-VQ-VAE head | VQ-VAE head (probe) |", "|---|---:|---:|"]
     for sp in splits:
         lines.append(f"| {names[sp]} | {_ms(head['op_vqvae'][sp])} | {_ms(head['vqvae'][sp])} |")
+    if schedule is not None:
+        lines += ["", "References (no learning): the scripted schedule's choice (pi_C in dance segments) agrees with "
+                  "the oracle labels on " + ", ".join(f"{names[sp]} {100 * schedule[sp]:.2f}%" for sp in splits)
+                  + " of the decisions."]
+    if fusion is not None:
+        lines += ["", "Switcher outputs at the decisions (first seed; delta chosen on validation), agreement with the "
+                  "oracle labels (%):", "", "| | pi_sw (BC) | p_phi head | fusion | fusion trusts pi_sw |",
+                  "|---|---:|---:|---:|---:|"]
+        for sp in splits:
+            r = fusion[sp]
+            lines.append(f"| {names[sp]} | {100 * r['pi_sw']:.2f} | {100 * r['option_head']:.2f} | "
+                         f"{100 * r['fused']:.2f} | {100 * r['trust_pi_sw']:.1f}% |")
     lines += ["", "Data: " + ", ".join(f"{sp} {d['sequences']} sequences / {d['decisions']} decisions "
                                        f"(pi_C {100 * d['frac_pi_c']:.1f}% of ticks)" for sp, d in summary.items())]
     return "\n".join(lines) + "\n"
@@ -216,7 +228,9 @@ def main(argv: list[str] | None = None) -> int:
 
     # ---- figures and tables
     outs = [a.out] + ([a.docs] if a.docs is not None else [])
-    md = accuracy_markdown(acc, splits, head, seeds, summary)
+    schedule = {sp: float(np.mean(dec[sp].label == (np.concatenate([s.kind[s.decision_ticks()] for s in by[sp]]) == 2)))
+                for sp in splits}
+    md = accuracy_markdown(acc, splits, head, seeds, summary, schedule, fusion)
     for d in outs:
         plot_learning_curves(vq_hist, lstm_hist, sw_hist, d / "switcher_learning_curves.png")
         n_d, n_c = int((dec["train"].label == 0).sum()), int((dec["train"].label == 1).sum())
@@ -226,7 +240,8 @@ def main(argv: list[str] | None = None) -> int:
     plot_delta_sweep(sweep, delta, a.out / "fusion_delta.png")
     timings["total_s"] = round(time.perf_counter() - t_start, 1)
     save_json(a.out / "results.json", {
-        "dop": summary, "seeds": seeds, "accuracy": acc, "option_head_accuracy": head, "fusion": fusion,
+        "dop": summary, "seeds": seeds, "accuracy": acc, "schedule_agreement": schedule, "option_head_accuracy": head,
+        "fusion": fusion,
         "delta": delta, "delta_sweep": sweep, "token_separation": {k: {kk: v for kk, v in s.items() if kk != "seqs"}
                                                                     for k, s in sep.items()},
         "timings": timings, "vq_config": vq_hist["op_vqvae"][0]["config"], "pi_sw": {

@@ -23,13 +23,18 @@ from export.train.dataset import Sequence, sw_observations
 
 @dataclass(frozen=True)
 class PiSwConfig:
-    """Attributes: hidden (layer widths), steps, batch, lr, weight_decay, eval_every (steps)."""
+    """Defaults chosen on the validation split (BC loss), against (256, 128) without regularisation.
 
-    hidden: tuple[int, ...] = (256, 128)
+    Attributes: hidden (layer widths), dropout (after each hidden layer), obs_noise (std of Gaussian noise
+    on the normalised input while training), steps, batch, lr, weight_decay, eval_every (steps)."""
+
+    hidden: tuple[int, ...] = (128, 64)
+    dropout: float = 0.2
+    obs_noise: float = 0.5
     steps: int = 3000
     batch: int = 512
     lr: float = 1e-3
-    weight_decay: float = 1e-4
+    weight_decay: float = 1e-2
     eval_every: int = 100
 
 
@@ -41,7 +46,7 @@ class PiSw(nn.Module):
         layers: list[nn.Module] = [Normalize(mean, std)]
         d = mean.size
         for h in cfg.hidden:
-            layers += [nn.Linear(d, h), nn.ELU()]
+            layers += [nn.Linear(d, h), nn.ELU()] + ([nn.Dropout(cfg.dropout)] if cfg.dropout > 0 else [])
             d = h
         layers.append(nn.Linear(d, 2))
         self.net = nn.Sequential(*layers)
@@ -95,7 +100,10 @@ def train_pi_sw(train: SwRows, val: SwRows, cfg: PiSwConfig, seed: int) -> tuple
         for step in range(1, cfg.steps + 1):
             model.train()
             rows = torch.randint(0, len(x), (cfg.batch,), generator=gen)
-            loss = bc_loss(model(x[rows]), p[rows])
+            xb = x[rows]
+            if cfg.obs_noise > 0:  # noise in normalised units
+                xb = xb + cfg.obs_noise * model.net[0].std * torch.randn(xb.shape, generator=gen)
+            loss = bc_loss(model(xb), p[rows])
             opt.zero_grad()
             loss.backward()
             opt.step()
