@@ -215,3 +215,23 @@ def test_token_separation_counts_controller_specific_and_shared_sequences() -> N
     sep = token_separation(tokens, labels)
     assert (sep["d_only"], sep["c_only"], sep["shared"]) == (1, 1, 1)
     assert sep["shared_mass"] == pytest.approx(2 / 5) and sep["purity"] == pytest.approx(4 / 5)
+
+
+def test_the_shipped_switcher_loads_and_its_calibration_matches_its_codebook() -> None:
+    """``bat_deploy/data/switcher`` (written by ``python -m export.train``) passes the bundle's switcher
+    checks: graphs match specs ``bat_pi_sw`` / ``paper_op_vqvae``, tokens are codebook indices, the
+    calibration's P_train has one entry per codebook entry."""
+    from pathlib import Path
+
+    import bat_deploy
+    from bat_deploy.bundle import MANIFEST_NAME, load_switcher
+    from bat_deploy.spec import load_yaml
+    from robot_configs import get_robot
+
+    folder = Path(bat_deploy.__file__).parent / "data" / "switcher"
+    manifest = folder / MANIFEST_NAME
+    entry = load_switcher(load_yaml(manifest)["switcher"], folder, manifest, get_robot("g1_29dof"))
+    assert entry.decision_period_ticks == 10 and entry.codebook_size == 64
+    assert entry.pi_sw_spec.name == "bat_pi_sw" and entry.pi_sw_spec.obs_input.shape == (1, 635)
+    assert entry.option_spec.name == "paper_op_vqvae" and entry.calibration.p_train.size == 64
+    assert 0.0 <= entry.calibration.delta <= 1.0
