@@ -58,6 +58,21 @@ def _parser() -> argparse.ArgumentParser:
     d = sub.add_parser("default-bundle", help="write the default pair (holosoma-inference) as a self-contained folder")
     d.add_argument("--out", required=True, type=Path)
 
+    mo = sub.add_parser("motions", help="convert motion files into the bundle's motion library (docs/motions.md)")
+    mo.add_argument("--out", required=True, type=Path, help="bundle folder to write or extend")
+    mo.add_argument("--npz", type=Path, action="append", default=[],
+                    help="BeyondMimic-style motion .npz (fps, joint_pos, joint_vel, body_pos_w, body_quat_w); "
+                         "repeatable")
+    mo.add_argument("--lafan-csv", type=Path, action="append", default=[],
+                    help="retargeted LAFAN1 G1 CSV (root xyz, quaternion xyzw, 29 joints per row); repeatable")
+    mo.add_argument("--from-graph", action="store_true",
+                    help="the clip baked into the bundle's tracker graph (the default bundle's dance)")
+    mo.add_argument("--name", help="name of the motion (one input only; default: the file name)")
+    mo.add_argument("--default", help="motion a dance segment without 'motion:' plays (default: kept, else the first)")
+    mo.add_argument("--csv-fps", type=float, default=30.0, help="frame rate of the CSV files (Hz, default 30)")
+    mo.add_argument("--root-body", type=int, default=0, help="body index of the root in an .npz (default 0, pelvis)")
+    mo.add_argument("--robot", default="g1_29dof")
+
     s = sub.add_parser("switcher", help="export pi_sw, the Op-VQ-VAE option model and the fusion calibration")
     s.add_argument("--out", required=True, type=Path)
     s.add_argument("--pi-sw", required=True, help="FILE.py:FACTORY (nn.Module obs -> 2 logits) or a TorchScript file")
@@ -154,6 +169,23 @@ def _switcher(a: argparse.Namespace) -> int:
     return 0
 
 
+def _motions(a: argparse.Namespace) -> int:
+    from export.motions import export_motions
+
+    graph_bundle = a.from_graph and not (a.out / "bundle.yaml").is_file()
+    if graph_bundle:  # the default bundle's tracker: write the default bundle first, then evaluate its clip
+        from export.import_onnx import default_bundle
+
+        default_bundle(a.out)
+        print(f"wrote the default bundle to {a.out} (its tracker carries the clip)")
+    manifest, added = export_motions(a.out, npz=a.npz, lafan_csv=a.lafan_csv, graph=a.from_graph, default=a.default,
+                                     robot=a.robot, csv_fps=a.csv_fps, root_body=a.root_body, name=a.name)
+    for m in added:
+        print(f"motion {m.name}: {m.frames} frames at {m.fps:g} Hz ({m.frames / m.fps:.1f} s)")
+    print(f"wrote {a.out / 'motions.npz'} and {manifest}; check it with: bat-deploy check {a.out}")
+    return 0
+
+
 def check_out_dir(out: Path) -> None:
     """``--out`` must be a folder this user can write (created when absent), not a file or a system folder."""
     resolved = out.resolve()
@@ -175,6 +207,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _controller(a)
         if a.command == "switcher":
             return _switcher(a)
+        if a.command == "motions":
+            return _motions(a)
         if a.command == "import-onnx":
             from export.import_onnx import import_onnx
 

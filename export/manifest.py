@@ -65,8 +65,8 @@ def commit_bundle(out_dir: Path, staged: dict[str, Path], update: dict[str, Any]
                   control_dt: float | None = None, name: str | None = None) -> Path:
     """Copy staged files into ``out_dir`` and merge ``update`` into its manifest (created when absent).
 
-    ``update`` may hold ``controllers`` (merged per slot), ``switcher`` (replaced) and ``reports`` (merged by
-    path). Returns the manifest path."""
+    ``update`` may hold ``controllers`` (merged per slot), ``switcher`` and ``motions`` (replaced) and
+    ``reports`` (merged by path). Returns the manifest path."""
     out_dir.mkdir(parents=True, exist_ok=True)
     m = read_existing(out_dir, robot) or {"schema": BUNDLE_SCHEMA, "name": name or out_dir.resolve().name,
                                           "robot": robot, "control_dt": 0.02, "controllers": {}, "switcher": None}
@@ -80,6 +80,8 @@ def commit_bundle(out_dir: Path, staged: dict[str, Path], update: dict[str, Any]
     m["controllers"].update(update.get("controllers", {}))
     if "switcher" in update:
         m["switcher"] = update["switcher"]
+    if "motions" in update:
+        m["motions"] = update["motions"]
     reports = {r["path"]: r for r in m.get("reports") or [] if isinstance(r, dict) and "path" in r}
     reports.update({r["path"]: r for r in update.get("reports", [])})
     m["reports"] = sorted(reports.values(), key=lambda r: r["path"])

@@ -37,7 +37,7 @@ def bench_sim(task_path: str | None = None, parallel_inference: bool = False) ->
     from sim2sim.physics import PHYSICS_DT_S, ElasticBand, measure_physics_rate
 
     bundle = load_bundle()
-    task = load_task(task_path, bundle.control_dt, bundle.controllers["pi_c"].clip_frames)
+    task = load_task(task_path, bundle.control_dt, motions=bundle.motion_frames)
     physics_before = measure_physics_rate(steps=3000) * PHYSICS_DT_S
     be = MujocoBackend(elastic_band=ElasticBand())
     trace = TraceSink(bundle.robot.num_joints, int((task.duration_s + 40) / bundle.control_dt))

@@ -131,11 +131,10 @@ def run_main(args: argparse.Namespace) -> int:
 
         check_listen_host(args.foxglove_host)
     bundle = load_bundle(args.bundle, target_robot=args.robot)
-    clip = bundle.controllers["pi_c"].clip_frames
     # On the robot nothing walks or dances by itself unless a task says so: the default there is to stand
     # and be steered by the remote's sticks. The simulation default is the demo.
     default_task = "stand" if args.robot else "demo"
-    tasks = [load_task(path, bundle.control_dt, clip) for path in (args.task or [default_task])]
+    tasks = [load_task(path, bundle.control_dt, motions=bundle.motion_frames) for path in (args.task or [default_task])]
     task = tasks[0]
     # selectable by the task's own name and by what the operator typed after --task (e.g. "demo", a path)
     selectable = {t.name: t for t in tasks} | {str(arg): t for arg, t in zip(args.task or [], tasks, strict=False)}

@@ -8,8 +8,10 @@ simulator-only state (an error for the real robot), the embedded contract, the j
 on probe inputs (zeros, random); per controller the control period its spec was trained for, gains within
 plausible ranges (kp 0..500 Nm/rad, kd 0..50 Nm s/rad, kp > 0), action plausibility (default pose within
 limits, one unit of action not sweeping more than a joint's range), the motion clip length and targets
-inside the limits at the nominal standing state; the switcher section. ``bat-deploy check`` also measures
-each graph's inference latency.
+inside the limits at the nominal standing state; the switcher section; the motion library (format, shapes,
+finite values, joint names, frame rate) and where each reference-reading graph gets its reference from (a
+library, or the clip baked into the tracker, which the library's default motion must then equal).
+``bat-deploy check`` also measures each graph's inference latency.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from bat_deploy.config.manifest import (
     ControllerEntry,
     SwitcherEntry,
 )
+from bat_deploy.config.motions import MotionLibrary, load_library
 from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.joints import JointTable
 from bat_deploy.core.spec import ControllerSpec, builtin_spec, load_controller_spec, parse_controller_spec
@@ -592,6 +595,74 @@ def _calibration(section: dict, base: Path, src: Path, k: int | None) -> FusionC
     return cal
 
 
+BAKED_MATCH_RAD = 1e-5
+"""How closely a library's default motion must equal the clip baked into the tracker (rad, joint positions)."""
+
+
+def reads_reference(spec: ControllerSpec) -> list[str]:
+    """The terms of ``spec`` that read the reference motion (``ref_*`` terms and motion windows), as
+    ``group.term``."""
+    return [f"{g.name}.{t.name}" for g in spec.groups for t in g.terms
+            if t.fn.startswith("ref_") or g.window != "ticks"]
+
+
+def _library(m: dict, base: Path, src: Path, robot: JointTable, dt: float) -> MotionLibrary:
+    ref = m["motions"]  # its SHA-256 is checked with every file reference
+    if not isinstance(ref, dict) or not isinstance(ref.get("path"), str):
+        raise ConfigError(src, "motions", f"is {ref!r}; expected {{path: <library.npz>, sha256: <hex>, default: NAME}}")
+    path = resolve_file(ref["path"], base, src, "motions.path")
+    return load_library(path, robot, dt, ref.get("default"), src)
+
+
+def _baked_clip_matches(lib: MotionLibrary, entry: ControllerEntry, src: Path) -> str:
+    """The library's default motion must be the clip baked into the tracker: same length, same joint
+    positions (at the first, middle and last frames) within :data:`BAKED_MATCH_RAD`."""
+    motion, policy = lib[None], entry.opened[0]
+    if motion.frames != entry.clip_frames:
+        raise ConfigError(src, "motions.default", f"motion {motion.name!r} has {motion.frames} frames; the tracker "
+                                                  f"{entry.onnx_path.name} plays a baked clip of {entry.clip_frames} "
+                                                  "frames (expected the same clip: bat-export motions --from-graph)")
+    ts = next(i.name for i in entry.spec.inputs if i.source == "time_step")
+    for f in (0, motion.frames // 2, motion.frames - 1):
+        policy.inputs[ts].fill(f)
+        policy.run()
+        err = float(np.abs(policy.outputs["joint_pos"].reshape(-1) - motion.joint_pos[f]).max())
+        if err > BAKED_MATCH_RAD:
+            raise ConfigError(src, "motions.default", f"motion {motion.name!r} differs from the clip baked into "
+                                                      f"{entry.onnx_path.name} by {err:.3g} rad at frame {f}; expected "
+                                                      "the same clip (bat-export motions --from-graph)")
+    return f"default motion {motion.name!r} equals the clip baked into {entry.onnx_path.name}"
+
+
+def _reference_source(lib: MotionLibrary | None, entry: ControllerEntry | None, graphs: dict[str, ControllerSpec],
+                      src: Path) -> str:
+    baked = entry is not None and entry.clip_frames is not None and "joint_pos" in entry.spec.outputs
+    readers = {where: terms for where, spec in graphs.items() if (terms := reads_reference(spec))}
+    if lib is None and not baked and readers:
+        where, terms = next(iter(readers.items()))
+        raise ConfigError(src, "motions", f"is missing; {where} reads the reference motion ({', '.join(terms[:3])}) "
+                                          "and no tracker graph carries a clip; expected a motion library (add one "
+                                          "with bat-export motions)")
+    if lib is None:
+        return "the clip baked into the tracker" if baked else "none needed (no graph reads a reference)"
+    if baked and entry is not None:
+        return _baked_clip_matches(lib, entry, src)
+    return f"library {lib.source.name}" + (f" for {', '.join(readers)}" if readers else "")
+
+
+def motion_checks(checks: Checks, m: dict, base: Path, src: Path, robot: JointTable, dt: float,
+                  pi_c: ControllerEntry | None, graphs: dict[str, ControllerSpec]) -> MotionLibrary | None:
+    """The motion library (when listed) and where every reference-reading graph in ``graphs`` (subject ->
+    spec) gets its reference from."""
+    lib = None
+    if m.get("motions") is not None:
+        lib = checks.step("motions", "library", lambda: _library(m, base, src, robot, dt), lambda li: li.describe())
+        if lib is None:
+            return None
+    checks.step("motions", "reference source", lambda: _reference_source(lib, pi_c, graphs, src))
+    return lib
+
+
 def validate_bundle(path: str | Path | None, checks: Checks, *, target_robot: str | None = None,
                     latency_runs: int = 0, seed: int = 0) -> tuple[Path | None, Bundle | None]:
     """THE bundle pipeline: every named check step, in order. ``load_bundle`` runs it stopping at the first
@@ -625,10 +696,15 @@ def validate_bundle(path: str | Path | None, checks: Checks, *, target_robot: st
     entries = {slot: controller_checks(checks, slot, ctrls[slot], base, src, robot, dt, on_robot, latency_runs, rng)
                for slot in CONTROLLER_SLOTS if slot in ctrls}
     switcher = switcher_checks(checks, m.get("switcher"), base, src, robot, on_robot, latency_runs, rng)
+    graphs = {f"controllers.{k}": e.spec for k, e in entries.items() if e is not None}
+    if switcher is not None:
+        graphs.update({"switcher.pi_sw": switcher.pi_sw_spec, "switcher.option_model": switcher.option_spec})
+    motions = motion_checks(checks, m, base, src, robot, dt, entries.get("pi_c"), graphs)
     if checks.problems or len(entries) != len(CONTROLLER_SLOTS) or None in entries.values():
         return manifest_path, None
     bundle = Bundle(name=str(m.get("name", manifest_path.parent.name)), manifest_path=manifest_path, robot=robot,
-                    control_dt=dt, controllers=entries, manifest=m, switcher=switcher)  # type: ignore[arg-type]
+                    control_dt=dt, controllers=entries, manifest=m, switcher=switcher,  # type: ignore[arg-type]
+                    motions=motions)
     return manifest_path, bundle
 
 

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bat_deploy.config.motions import MOTIONS_REF, MotionLibrary
 from bat_deploy.core.enums import SLOTS
 from bat_deploy.core.joints import JointTable
 from bat_deploy.core.schema import Field, Schema
@@ -56,6 +57,8 @@ BUNDLE = Schema("bundle manifest", {
                         "pi_c": Field("object", "The agile controller.", schema=CONTROLLER)}, open=True)),
     "switcher": Field("object", "The learned switcher (written by bat-export switcher), or null.", nullable=True,
                       schema=Schema("switcher", open=True)),
+    "motions": Field("object", "The motion library (bat-deploy/motions@1, written by bat-export motions): reference "
+                               "motions that dance segments name.", schema=MOTIONS_REF),
     "reports": Field("array", "Export reports (parity), each a file reference.", items=FILE_REF),
     "description": Field("string", "Free text."),
     "exporter": Field("string", "Tool that wrote the manifest (e.g. bat-export 0.1.0)."),
@@ -122,7 +125,8 @@ class SwitcherEntry:
 
 @dataclass(frozen=True)
 class Bundle:
-    """A validated bundle: robot, control period, the two controllers, the switcher and the raw manifest."""
+    """A validated bundle: robot, control period, the two controllers, the switcher, the motion library
+    (None when the manifest lists none) and the raw manifest."""
 
     name: str
     manifest_path: Path
@@ -131,6 +135,19 @@ class Bundle:
     controllers: dict[str, ControllerEntry]
     manifest: dict[str, Any]
     switcher: SwitcherEntry | None = None
+    motions: MotionLibrary | None = None
+
+    @property
+    def motion_frames(self) -> dict[str | None, int | None]:
+        """What a task's dance segment may play: motion name -> frame count (``None`` = the default motion;
+        its count is None when only the tracker graph knows it). A tracker with a clip baked into its graph
+        plays that clip only, so it offers just the default (the library's default motion is that clip)."""
+        lib, pi_c = self.motions, self.controllers["pi_c"]
+        if lib is None:
+            return {None: pi_c.clip_frames}
+        if pi_c.clip_frames is not None:
+            return {None: pi_c.clip_frames, lib.default: pi_c.clip_frames}
+        return {None: lib[None].frames, **lib.frames}
 
 
 __all__ = ["BUNDLE", "BUNDLE_SCHEMA", "CONTROLLER_SLOTS", "SWITCHER_SCHEMA", "Bundle", "ControllerEntry",

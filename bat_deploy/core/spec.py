@@ -24,6 +24,9 @@ SPEC_SCHEMA = "bat-deploy/controller-spec@1"
 """Schema tag of a controller spec document."""
 
 HISTORY_ORDERS = ("oldest_first", "newest_first")
+WINDOWS = ("ticks", "motion_past", "motion_future")
+"""What a group's history stacks: its frames of past ticks, or reference-motion frames at past / future
+motion time steps (read from the bundle's motion library)."""
 INPUT_SOURCES = ("obs", "time_step")
 REFERENCE_KINDS = ("velocity", "motion", "switcher")
 
@@ -59,12 +62,16 @@ class GroupSpec:
         terms: Terms in concatenation order.
         history: Per-step frames of the whole group that are stacked (1 = current only).
         order: ``oldest_first`` ([h_{t-H+1} ... h_t]) or ``newest_first`` ([h_t ... h_{t-H+1}]).
+        window: ``ticks`` (the group's frames at the last H ticks), ``motion_past`` (the reference at motion
+            frames m-H+1 .. m) or ``motion_future`` (m .. m+H-1), m the motion frame the runtime shows this
+            tick; a motion window holds reference terms (``ref_*``) only.
     """
 
     name: str
     terms: tuple[TermSpec, ...]
     history: int = 1
     order: str = "oldest_first"
+    window: str = "ticks"
 
 
 @dataclass(frozen=True)
@@ -216,13 +223,21 @@ def parse_group(d: Any, src: str, where: str) -> GroupSpec:
     order = _opt(d, "order", "oldest_first", src, where, str)
     if order not in HISTORY_ORDERS:
         raise ConfigError(src, f"{where}.order", f"is {order!r}; expected one of {', '.join(HISTORY_ORDERS)}")
+    window = _opt(d, "window", "ticks", src, where, str)
+    if window not in WINDOWS:
+        raise ConfigError(src, f"{where}.window", f"is {window!r}; expected one of {', '.join(WINDOWS)}")
+    if window != "ticks":
+        for i, t in enumerate(terms):
+            if not t.fn.startswith("ref_") or t.history != 1:
+                raise ConfigError(src, f"{where}.terms[{i}]", f"is {t.fn!r} (history {t.history}) in a {window} "
+                                                              "window; expected reference terms (ref_*) with history 1")
     if history > 1:
         for i, t in enumerate(terms):
             if t.history != 1:
                 raise ConfigError(src, f"{where}.terms[{i}].history",
                                   f"is {t.history} inside a group with history {history}; expected 1 "
                                   "(stack either the group or its terms, not both)")
-    return GroupSpec(name=name, terms=terms, history=history, order=order)
+    return GroupSpec(name=name, terms=terms, history=history, order=order, window=window)
 
 
 def parse_controller_spec(d: Any, src: str | Path = "<spec>") -> ControllerSpec:

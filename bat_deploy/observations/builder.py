@@ -3,7 +3,10 @@
 Layout: groups are concatenated in spec order. Inside a group with ``history == 1`` each term occupies
 ``dim * term.history`` contiguous values (its frames oldest first). A group with ``history == H > 1``
 stacks its whole per-step vector H times, ``oldest_first`` ([h_{t-H+1} ... h_t]) or ``newest_first``.
-On :meth:`ObservationBuilder.reset` every history is filled with the current frame.
+On :meth:`ObservationBuilder.reset` every history is filled with the current frame. A group whose
+``window`` is ``motion_past`` / ``motion_future`` stacks reference frames at motion-time offsets instead of
+past ticks: row k is computed from ``ctx.motion_window``'s frame at that offset (filled by the runtime's
+reference reader), so it needs no ring.
 
 All buffers are allocated in ``__init__``; :meth:`build` allocates nothing (histories are doubled rings so
 the window is a contiguous view).
@@ -19,7 +22,7 @@ from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.joints import JointTable
 from bat_deploy.core.snapshot import Stateful
 from bat_deploy.core.spec import ControllerSpec, GroupSpec
-from bat_deploy.observations.context import ControllerState, ObsContext
+from bat_deploy.observations.context import ControllerState, MotionFrame, ObsContext
 from bat_deploy.observations.terms import Compute, get_term
 
 
@@ -67,16 +70,51 @@ class _Term(Stateful):
     out: np.ndarray  # view into the output vector
 
 
+class _RowContext:
+    """What a reference term reads for one row of a motion window: the reference frame at that offset."""
+
+    __slots__ = ("motion",)
+
+    def __init__(self, motion: MotionFrame) -> None:
+        self.motion = motion
+
+
+def window_offsets(g: GroupSpec) -> list[int]:
+    """Motion-frame offsets of a motion-window group's rows, in the group's output order."""
+    offs = list(range(1 - g.history, 1)) if g.window == "motion_past" else list(range(g.history))
+    return offs if g.order == "oldest_first" else offs[::-1]
+
+
 class _Group(Stateful):
 
     STATE_FIELDS = ("frame", "ring", "terms")
-    def __init__(self, g: GroupSpec, terms: list[_Term], frame: np.ndarray, out: np.ndarray) -> None:
+    def __init__(self, g: GroupSpec, terms: list[_Term], frame: np.ndarray, out: np.ndarray, ctx: ObsContext) -> None:
         self.spec = g
         self.terms = terms
         self.frame = frame
         self.out = out
-        self.ring = HistoryRing(g.history, frame.size) if g.history > 1 else None
-        self.out_rows = out.reshape(g.history, frame.size) if g.history > 1 else None
+        motion = g.window != "ticks"
+        self.ring = HistoryRing(g.history, frame.size) if g.history > 1 and not motion else None
+        self.out_rows = out.reshape(g.history, frame.size) if g.history > 1 else out.reshape(1, frame.size)
+        # motion window: (row context, [(term, its slice of the row)]) per row, views made once here
+        self.rows: list[tuple[_RowContext, list[tuple[_Term, np.ndarray]]]] = []
+        if motion:
+            for k, off in enumerate(window_offsets(g)):
+                cuts, pos = [], 0
+                for t in terms:
+                    cuts.append((t, self.out_rows[k, pos : pos + t.dim]))
+                    pos += t.dim
+                self.rows.append((_RowContext(ctx.motion_window.frame(off)), cuts))
+
+
+def _apply(t: _Term, ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
+    """Compute one term into ``out`` with its scale and clip."""
+    t.compute(ctx, ctl, out)
+    if t.scale != 1.0:
+        out *= t.scale
+    if t.clip is not None:
+        np.minimum(out, t.clip, out=out)
+        np.maximum(out, -t.clip, out=out)
 
 
 class ObservationBuilder(Stateful):
@@ -137,7 +175,7 @@ class ObservationBuilder(Stateful):
                                    tout))
                 fpos += dim
                 opos += dim * hist
-            self.groups.append(_Group(g, terms, frame, gout))
+            self.groups.append(_Group(g, terms, frame, gout, ctx))
             pos += step * g.history
 
     def layout(self) -> list[tuple[str, int, int]]:
@@ -146,7 +184,7 @@ class ObservationBuilder(Stateful):
         rows = []
         for g in self.groups:
             base = int(g.out.__array_interface__["data"][0] - self.out.__array_interface__["data"][0]) // 4
-            if g.ring is not None:
+            if g.ring is not None or g.rows:
                 rows.append((g.spec.name, base, base + g.out.size))
                 continue
             for t in g.terms:
@@ -157,16 +195,18 @@ class ObservationBuilder(Stateful):
     def _compute_frames(self) -> None:
         ctx, ctl = self.ctx, self.ctl
         for g in self.groups:
+            if g.rows:
+                for row_ctx, cuts in g.rows:
+                    for t, out in cuts:
+                        _apply(t, row_ctx, ctl, out)  # type: ignore[arg-type]
+                continue
             for t in g.terms:
-                t.compute(ctx, ctl, t.frame)
-                if t.scale != 1.0:
-                    t.frame *= t.scale
-                if t.clip is not None:
-                    np.minimum(t.frame, t.clip, out=t.frame)
-                    np.maximum(t.frame, -t.clip, out=t.frame)
+                _apply(t, ctx, ctl, t.frame)
 
     def _emit(self, fill: bool) -> None:
         for g in self.groups:
+            if g.rows:
+                continue  # written in place by _compute_frames
             if g.ring is not None:
                 if fill:
                     g.ring.fill(g.frame)

@@ -72,6 +72,35 @@ class MotionFrame(Stateful):
         self.joint_vel = np.zeros(self.num_joints)
 
 
+class MotionWindow(Stateful):
+    """Reference frames at motion-time offsets from the frame shown this tick (``ctx.motion``), for the
+    observation groups that stack a motion window (``window: motion_past`` / ``motion_future``).
+
+    Builders register the offsets they read at start-up (:meth:`frame`); the runtime's reference reader
+    fills every registered frame once per tick. Offset 0 is ``ctx.motion`` itself.
+
+    Attributes:
+        offsets: Registered offsets (frames at the control rate, negative = past), in registration order.
+        frames: The frame of each offset, same order.
+    """
+
+    STATE_FIELDS = ("frames",)
+
+    def __init__(self, current: MotionFrame) -> None:
+        self._current = current
+        self.offsets: list[int] = []
+        self.frames: list[MotionFrame] = []
+
+    def frame(self, offset: int) -> MotionFrame:
+        """The frame at ``offset`` frames from the current one (registered on first use; start-up only)."""
+        if offset == 0:
+            return self._current
+        if offset not in self.offsets:
+            self.offsets.append(offset)
+            self.frames.append(MotionFrame(self._current.num_joints))
+        return self.frames[self.offsets.index(offset)]
+
+
 class ObsContext(Stateful):
     """Shared inputs of every observation term for the current tick.
 
@@ -84,14 +113,15 @@ class ObsContext(Stateful):
             kinematics of yaw-z, roll-x, pitch-y), shape (4,).
         command: Velocity command of the task.
         motion: Current reference motion frame of the task.
+        motion_window: Reference frames at other motion-time offsets (motion-window observation groups).
         selection: One-hot of the controller selected at the previous tick (pi_d, pi_c), shape (2,).
         executed_action: The executed (active) controller's previous raw action in 29-DoF space, shape (n,).
         policy_state: Switcher's view of the switching state (dwell fraction, gate open, motion
             progress), shape (3,).
     """
 
-    STATE_FIELDS = ("command", "motion", "executed_action", "policy_state", "projected_gravity", "roll_pitch",
-                    "selection", "torso_quat_wxyz", "_tmp", "_waist")
+    STATE_FIELDS = ("command", "motion", "motion_window", "executed_action", "policy_state", "projected_gravity",
+                    "roll_pitch", "selection", "torso_quat_wxyz", "_tmp", "_waist")
 
     def __init__(self, state: RobotState, joints: JointTable) -> None:
         self.state = state
@@ -103,6 +133,7 @@ class ObsContext(Stateful):
         self._tmp = np.zeros(4)
         self.command = VelocityCommand()
         self.motion = MotionFrame(n)
+        self.motion_window = MotionWindow(self.motion)
         self.selection = np.array([1.0, 0.0])
         self.executed_action = np.zeros(n)
         self.policy_state = np.zeros(3)

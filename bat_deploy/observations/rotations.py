@@ -58,6 +58,18 @@ def roll_pitch_of(q: np.ndarray, out: np.ndarray) -> np.ndarray:
     return out
 
 
+def quat_from_rpy(roll: float, pitch: float, yaw: float, out: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of ZYX Euler angles (rad), ``Rz(yaw) Ry(pitch) Rx(roll)``, into ``out`` (4,)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    out[0] = cr * cp * cy + sr * sp * sy
+    out[1] = sr * cp * cy - cr * sp * sy
+    out[2] = cr * sp * cy + sr * cp * sy
+    out[3] = cr * cp * sy - sr * sp * cy
+    return out
+
+
 def remove_yaw(q: np.ndarray, yaw: float, out: np.ndarray) -> np.ndarray:
     """``Rz(-yaw) * q`` into ``out`` (4,): the orientation with a heading offset taken out."""
     c, s = math.cos(-0.5 * yaw), math.sin(-0.5 * yaw)

@@ -7,7 +7,8 @@ tick, in order:
 2. operator inputs are polled (remote, keyboard, network) and applied to the state machine; a task
    selection is taken outside RUN only
 3. the task advances (RUN only): velocity command, motion time step, the controller the schedule wants;
-   a fresh non-zero operator velocity replaces the task's command outside dance segments
+   a fresh non-zero operator velocity replaces the task's command outside dance segments; the reference
+   motion is shown (``runtime/reference.py``: the bundle's motion library or the tracker's baked clip)
 4. BOTH controllers observe and infer, so their histories stay warm whichever is active
 5. the switcher decides with its guards (minimum dwell, stability gate for hand-backs)
 6. safety writes the command for the current mode (PASSIVE, RAMP, HOLD, RUN, DAMP) and the backend sends it
@@ -40,6 +41,7 @@ from bat_deploy.observations.context import ObsContext
 from bat_deploy.operators.request import OperatorRequest, OperatorSource
 from bat_deploy.policy.controller import Controller
 from bat_deploy.policy.parallel import InferenceWorker
+from bat_deploy.runtime.reference import make_reference
 from bat_deploy.runtime.task_runner import TaskRunner
 from bat_deploy.safety.state_machine import SafetyConfig, StateMachine
 from bat_deploy.switching.gate import GateConfig, OpenGate, StabilityGate
@@ -98,7 +100,7 @@ class Runtime(Stateful):
     """
 
     STATE_FIELDS = ("tick", "overruns", "run_t0", "falls", "switches", "stop_reason", "deadline", "damp_since",
-                    "_q_ref", "_n_transitions", "_op_vel", "_inference_failed", "rec", "req", "state", "command",
+                    "reference", "_n_transitions", "_op_vel", "_inference_failed", "rec", "req", "state", "command",
                     "ctx", "controllers", "gate", "switcher", "sm", "task", "task_runner", "operators", "backend")
 
     def __init__(self, backend: RobotBackend, bundle: Bundle, task: Task, *, mode: DecisionMode | None = None,
@@ -133,6 +135,7 @@ class Runtime(Stateful):
         self.sm = StateMachine(self.joints, self.cfg.safety, self.dt)
         self.task_runner = TaskRunner(task, self.dt, self.cfg.task_clock)
         self.tasks: dict[str, Task] = {task.name: task, **(tasks or {})}
+        self.reference = make_reference(bundle, self.ctx, self.controllers[AGILE], self.tasks.values())
         self.operators = list(operators)
         self.sinks = list(sinks)
         self.req = OperatorRequest()
@@ -146,11 +149,6 @@ class Runtime(Stateful):
         self.stop_reason = ""
         self.deadline = 0.0
         self.damp_since: float | None = None
-        self._q_ref = np.full(n, np.nan)
-        outs = self.controllers[AGILE].policy.outputs
-        self._ref_pos = outs["joint_pos"].reshape(-1) if "joint_pos" in outs else None
-        self._ref_vel = outs["joint_vel"].reshape(-1) if "joint_vel" in outs else None
-        self._agile_state = self.controllers[AGILE].state
         self._n_transitions = 0
         self._op_vel = np.zeros(3)
         self._worker: InferenceWorker | None = None
@@ -191,20 +189,6 @@ class Runtime(Stateful):
                     "gate": {"feet_dz_m": self.gate.feet_dz_m, "pelvis_speed": self.gate.pelvis_speed,
                              "joint_speed_rms": self.gate.joint_speed_rms}})
 
-    def _capture_reference(self) -> None:
-        # The tracker's outputs still hold the previous tick's reference (the frame the robot should be
-        # at now); keep it for the record and the motion context before this tick's inference.
-        if self._ref_pos is not None:
-            self._q_ref[:] = self._ref_pos
-            m = self.ctx.motion
-            m.joint_pos[:] = self._ref_pos
-            if self._ref_vel is not None:
-                if self._agile_state.holding:
-                    m.joint_vel.fill(0.0)
-                else:
-                    m.joint_vel[:] = self._ref_vel
-            m.valid = True
-
     def _select_task(self, name: str, t: float) -> None:
         # Outside RUN only: the task the next run will execute. A selection never starts anything.
         task = self.tasks.get(name)
@@ -231,6 +215,7 @@ class Runtime(Stateful):
             s.on_start(meta)
         be.read(self.state)
         self.ctx.update()
+        self.reference.start(self.task_runner)
         for c in self.controllers:
             if c.is_motion:
                 c.set_time_step(self.task_runner.frame)
@@ -341,6 +326,7 @@ class Runtime(Stateful):
                 vel[:] = self._op_vel  # an operator's velocity overrides the task's stand/walk command
             self.ctx.command.stand = 1.0 if vel[0] == 0.0 and vel[1] == 0.0 and vel[2] == 0.0 else 0.0
         pc.set_time_step(self.task_runner.frame)
+        self.reference.update(self.task_runner)
         t2 = perf()
 
         # both controllers; with a worker the tracker's graph runs there while pi_D's runs here
@@ -349,7 +335,6 @@ class Runtime(Stateful):
         t3 = perf()
         if worker is not None:
             pc.observe()
-            self._capture_reference()
             t4 = perf()
             worker.submit()
             pd.infer()
@@ -365,7 +350,6 @@ class Runtime(Stateful):
             t4 = perf()
             if not self._inference_failed:
                 pc.observe()
-                self._capture_reference()
             t5 = perf()
             if not self._inference_failed:
                 pc.infer()
@@ -429,8 +413,8 @@ class Runtime(Stateful):
         rec["q"] = st.q
         rec["dq"] = st.dq
         rec["q_target"] = self.command.q_target
-        if self.sm.mode == Mode.RUN and self.switcher.active == AGILE and self._ref_pos is not None:
-            rec["q_ref"] = self._q_ref
+        if self.sm.mode == Mode.RUN and self.switcher.active == AGILE and self.reference.available:
+            rec["q_ref"] = self.reference.q_ref
         else:
             rec["q_ref"] = self.joints.default_pose
         rec["action_d"] = self.controllers[STABLE].decoder.full

@@ -27,10 +27,12 @@ class TaskRunner(Stateful):
 
     Attributes:
         index: Current segment index. frame: Motion time step to feed the tracker (frames).
+        ref_segment: The dance segment whose motion ``frame`` refers to (the current one, or the next dance
+            while resting before it; -1 when no dance is left: ``frame`` then rests at the default motion's 0).
         done: True once the last segment has finished.
     """
 
-    STATE_FIELDS = ("index", "seg_ticks", "frame", "done", "seg_start_s", "seg_end_s")
+    STATE_FIELDS = ("index", "seg_ticks", "frame", "ref_segment", "done", "seg_start_s", "seg_end_s")
 
     def __init__(self, task: Task, control_dt: float, clock: str = "controller") -> None:
         if clock not in TASK_CLOCKS:
@@ -40,16 +42,21 @@ class TaskRunner(Stateful):
         self.dt = control_dt
         self.index = 0
         self.seg_ticks = 0
-        self.frame = float(self._next_dance_start(0))
+        self.ref_segment = -1
+        self.frame = self._rest_at_next_dance(0)
         self.done = False
         self.seg_start_s: list[float] = [0.0] * len(task.segments)
         self.seg_end_s: list[float] = [float("nan")] * len(task.segments)
 
-    def _next_dance_start(self, i: int) -> int:
-        for s in self.task.segments[i:]:
-            if s.frames is not None:
-                return s.frames[0]
-        return 0
+    def _rest_at_next_dance(self, i: int) -> float:
+        """The first frame of the next dance from segment ``i`` on (0 when none); sets ``ref_segment``."""
+        for j in range(i, len(self.task.segments)):
+            frames = self.task.segments[j].frames
+            if frames is not None:
+                self.ref_segment = j
+                return float(frames[0])
+        self.ref_segment = -1
+        return 0.0
 
     @property
     def segment(self) -> Segment:
@@ -88,11 +95,12 @@ class TaskRunner(Stateful):
                     nxt = self.segment
                     if nxt.frames is not None:
                         self.frame = float(nxt.frames[0])
+                        self.ref_segment = self.index
                 else:
                     self.done = True
             s = self.segment
         if s.frames is None and not agile_active:
-            self.frame = float(self._next_dance_start(self.index))
+            self.frame = self._rest_at_next_dance(self.index)
         vel_out[0], vel_out[1], vel_out[2] = s.vel if not self.done else (0.0, 0.0, 0.0)
         if s.frames is not None and not self.done:
             return Slot.AGILE

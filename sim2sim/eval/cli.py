@@ -43,6 +43,8 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="bat-eval", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--suite", default="heldout", help="built-in suite (train, heldout) or a suite YAML file")
+    p.add_argument("--bundle", type=Path, help="bundle to evaluate (default: the default pair); its motion library "
+                                               "holds the motions a suite's dance segments name")
     p.add_argument("--modes", default="fixed_d,fixed_c,schedule,heuristic,oracle",
                    help=f"comma-separated decision modes: {', '.join(MODE_NAMES)}")
     p.add_argument("--json", type=Path, help="write results JSON here")
@@ -75,6 +77,16 @@ def _make_suites(args: argparse.Namespace, con: Console) -> int:
     return 0
 
 
+def _suite_motions(bundle: str | None) -> dict[str | None, int | None] | None:
+    """The motions a suite may name: the bundle's library (read without opening a graph), else only the
+    default pair's baked clip."""
+    if bundle is None:
+        return {None: None}
+    from export.motions import library_frames
+
+    return library_frames(bundle) or {None: None}
+
+
 def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
     """Run the evaluation described by ``args``; returns the results document."""
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
@@ -82,11 +94,12 @@ def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
     if bad or not modes:
         raise ConfigError("command line", "--modes",
                           f"has {bad or modes!r}; expected names from {', '.join(MODE_NAMES)}")
-    suite = load_suite(args.suite)
+    bundle = str(args.bundle.resolve()) if args.bundle else None
+    suite = load_suite(args.suite, motions=_suite_motions(bundle))
     cfg = OracleConfig(args.horizon, args.stride, args.gamma, args.temperature, args.alpha)
     if args.dop is not None and "oracle" not in modes:
         raise ConfigError("command line", "--dop", "needs the oracle mode in --modes (D_Op comes from the oracle)")
-    jobs = make_jobs(suite, modes, cfg, str(args.dop) if args.dop else None, args.limit, args.seed)
+    jobs = make_jobs(suite, modes, cfg, str(args.dop) if args.dop else None, args.limit, args.seed, bundle)
     workers = args.workers or default_workers()
     con.print(f"suite [bold]{suite.name}[/bold] ({suite.split}, clock={suite.clock}): {len(jobs)} runs of "
               f"{len(jobs) // len(modes)} sequences x {len(modes)} modes on "

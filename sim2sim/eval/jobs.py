@@ -35,6 +35,7 @@ class Job:
         oracle: OracleConfig fields (used by the ``oracle`` mode).
         dop_dir: Folder for D_Op files (``oracle`` mode only), or None.
         seed: Seed of the sensor-noise generator.
+        bundle: Bundle folder or manifest to evaluate (None = the default pair).
     """
 
     suite_path: str
@@ -43,6 +44,7 @@ class Job:
     oracle: tuple[tuple[str, Any], ...] = ()
     dop_dir: str | None = None
     seed: int = 0
+    bundle: str | None = None
 
     @property
     def oracle_cfg(self) -> OracleConfig:
@@ -51,12 +53,12 @@ class Job:
 
 
 def make_jobs(suite: Suite, modes: list[str], oracle: OracleConfig, dop_dir: str | None = None,
-              limit: int | None = None, seed: int = 0) -> list[Job]:
+              limit: int | None = None, seed: int = 0, bundle: str | None = None) -> list[Job]:
     """Jobs for the first ``limit`` sequences of ``suite`` under each mode (oracle jobs first: longest)."""
     n = len(suite.sequences) if limit is None else min(limit, len(suite.sequences))
     cfg = tuple(asdict(oracle).items())
     order = sorted(modes, key=lambda m: m != "oracle")
-    return [Job(str(Path(suite.source).resolve()), i, m, cfg, dop_dir if m == "oracle" else None, seed)
+    return [Job(str(Path(suite.source).resolve()), i, m, cfg, dop_dir if m == "oracle" else None, seed, bundle)
             for m in order for i in range(n)]
 
 
@@ -82,7 +84,7 @@ def execute(job: Job) -> dict[str, Any]:
         if dop_done(path, cfg.digest()):
             _, meta = read_dop(path)
             return {**meta["metrics"], "resumed": True}
-    out = run_sequence(seq, job.mode, clock=suite.clock, oracle_cfg=cfg, seed=job.seed)
+    out = run_sequence(seq, job.mode, clock=suite.clock, bundle_path=job.bundle, oracle_cfg=cfg, seed=job.seed)
     m = run_metrics(out, suite.success)
     if job.dop_dir is not None:
         keep = ("t", "segment", "kind", "frame", "active", "label_raw", "label", "label_smooth", "p_soft", "p_smooth",

@@ -8,6 +8,7 @@ hand-backs) to whatever they propose.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,6 +31,7 @@ class HeuristicMode:
     """
 
     clip: ClipReference
+    clips: Mapping[str | None, ClipReference] | None = None  # per library motion (a segment's ``motion``)
     on_rps: float = 10.0
     off_rps: float = 7.0
     lookahead_s: float = 0.5
@@ -45,9 +47,10 @@ class HeuristicMode:
         tr = self._rt.task_runner
         if tr.done or tr.segment.frames is None:
             return STABLE
-        f = self.clip.index(tr.frame)
-        n = max(1, round(self.lookahead_s / self.clip.dt))
-        window = self.clip.joint_speed[f:min(f + n, tr.segment.frames[1], self.clip.frames)]
+        clip = (self.clips or {}).get(tr.segment.motion, self.clip)
+        f = clip.index(tr.frame)
+        n = max(1, round(self.lookahead_s / clip.dt))
+        window = clip.joint_speed[f:min(f + n, tr.segment.frames[1], clip.frames)]
         peak = float(window.max()) if window.size else 0.0
         if active == AGILE:
             return AGILE if peak >= self.off_rps else STABLE
@@ -69,7 +72,7 @@ class LabelMode:
         return self.label
 
 
-def make_eval_mode(name: str, clip: ClipReference) -> Any:
+def make_eval_mode(name: str, clip: ClipReference, clips: Mapping[str | None, ClipReference] | None = None) -> Any:
     """A decision mode by name (see :data:`MODE_NAMES`); unknown names list the choices."""
     if name == "fixed_d":
         return FixedMode(STABLE, "fixed_d")
@@ -78,7 +81,7 @@ def make_eval_mode(name: str, clip: ClipReference) -> Any:
     if name == "schedule":
         return ScheduleMode()
     if name == "heuristic":
-        return HeuristicMode(clip)
+        return HeuristicMode(clip, clips)
     if name == "oracle":
         return LabelMode()
     raise ValueError(f"unknown decision mode {name!r}; choose from {', '.join(MODE_NAMES)}")

@@ -1,10 +1,12 @@
-"""The agile tracker's reference motion as a table, read once from its graph.
+"""The agile tracker's reference motion as a table: from the bundle's motion library, or read once from its graph.
 
 The default tracker (holosoma PPO dance WBT) bakes its clip into the ONNX graph: the reference outputs
 (``joint_pos``, ``joint_vel``, ``ref_pos_xyz``, ``ref_quat_xyzw``) depend only on the ``time_step`` input.
 Reading every frame once (~0.2 s for 6574 frames) gives the evaluation what a motion file would: the
 reference at any frame, whichever controller is active, plus derived quantities for the switching reward
-and the heuristic (heading-frame root velocity, yaw rate, joint-speed norm).
+and the heuristic (heading-frame root velocity, yaw rate, joint-speed norm). A bundle with a motion library
+gives one table per motion (:func:`reference_clips`); the library's dance converted from the graph
+(``bat-export motions --from-graph``) gives the same table.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bat_deploy.config.bundle import Bundle
+from bat_deploy.config.motions import Motion
 from bat_deploy.policy.onnx_runner import OnnxPolicy
 
 
@@ -80,4 +83,20 @@ def clip_reference(bundle: Bundle, slot: str = "pi_c") -> ClipReference:
     return ClipReference(jp, jv, pos, yaw, vel_h, np.linalg.norm(jv, axis=1), dt)
 
 
-__all__ = ["ClipReference", "clip_reference"]
+def motion_clip(motion: Motion) -> ClipReference:
+    """The table of one library motion."""
+    vel_h = np.stack([motion.root_lin_vel_b[:, 0], motion.root_lin_vel_b[:, 1], motion.yaw_rate], axis=1)
+    return ClipReference(motion.joint_pos, motion.joint_vel, motion.root_pos, motion.root_rpy[:, 2], vel_h,
+                         np.linalg.norm(motion.joint_vel, axis=1), 1.0 / motion.fps)
+
+
+def reference_clips(bundle: Bundle) -> dict[str | None, ClipReference]:
+    """Motion name -> table (None = the default motion): every library motion, else the graph's clip."""
+    if bundle.motions is None:
+        return {None: clip_reference(bundle)}
+    clips: dict[str | None, ClipReference] = {k: motion_clip(m) for k, m in bundle.motions.motions.items()}
+    clips[None] = clips[bundle.motions.default]
+    return clips
+
+
+__all__ = ["ClipReference", "clip_reference", "motion_clip", "reference_clips"]

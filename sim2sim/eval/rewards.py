@@ -19,6 +19,7 @@ Lower body = the 12 leg joints (motor order 0-11). ``a`` is the executed control
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,9 +102,11 @@ class TickReward(Stateful):
 
     STATE_FIELDS = ("v", "v_cmd", "q_ref", "prev_action", "da", "frame", "kind", "fallen", "has_prev", "last")
 
-    def __init__(self, clip: ClipReference, default_pose: np.ndarray, cfg: RewardConfig | None = None) -> None:
+    def __init__(self, clip: ClipReference, default_pose: np.ndarray, cfg: RewardConfig | None = None,
+                 clips: Mapping[str | None, ClipReference] | None = None) -> None:
         self.cfg = cfg or RewardConfig()
         self.clip = clip
+        self.clips = clips or {None: clip}  # per library motion (a dance segment's ``motion``)
         self.default_pose = np.asarray(default_pose, dtype=float)
         n = self.default_pose.size
         self.v = np.zeros(3)
@@ -124,9 +127,10 @@ class TickReward(Stateful):
         self.kind = KIND_CODE[seg.kind] if not tr.done else 0
         if seg.frames is not None and not tr.done:
             # the runtime's convention: the robot is measured against the previous tick's reference frame
-            self.frame = self.clip.index(tr.frame - 1.0)
-            self.q_ref[:] = self.clip.joint_pos[self.frame]
-            self.v_cmd[:] = self.clip.vel_h[self.frame]
+            clip = self.clips.get(seg.motion, self.clip)
+            self.frame = clip.index(tr.frame - 1.0)
+            self.q_ref[:] = clip.joint_pos[self.frame]
+            self.v_cmd[:] = clip.vel_h[self.frame]
         else:
             self.frame = -1
             self.v_cmd[:] = rt.ctx.command.vel  # type: ignore[attr-defined]

@@ -22,7 +22,7 @@ from bat_deploy.switching.switcher import SwitcherConfig
 from sim2sim.eval.modes import make_eval_mode
 from sim2sim.eval.oracle import OracleConfig, SlidingHorizonOracle, smooth_labels
 from sim2sim.eval.perturb import PushScheduler, SensorBackend, terrain_mjcf
-from sim2sim.eval.reference import ClipReference, clip_reference
+from sim2sim.eval.reference import ClipReference, reference_clips
 from sim2sim.eval.rewards import RewardConfig, TickReward
 from sim2sim.eval.suite import Sequence
 from sim2sim.mujoco_backend import MujocoBackend
@@ -129,23 +129,24 @@ class RunOutput:
 
 
 @lru_cache(maxsize=2)
-def default_assets(bundle_path: str | None = None) -> tuple[Bundle, ClipReference]:
-    """The bundle and its clip reference, loaded once per process."""
+def default_assets(bundle_path: str | None = None) -> tuple[Bundle, dict[str | None, ClipReference]]:
+    """The bundle and its reference tables (motion name -> table, None = the default), loaded once per process."""
     b = load_bundle(bundle_path)
-    return b, clip_reference(b)
+    return b, reference_clips(b)
 
 
 def run_sequence(seq: Sequence, mode_name: str, *, clock: str = "time", bundle_path: str | None = None,
                  oracle_cfg: OracleConfig | None = None, reward_cfg: RewardConfig | None = None,
                  seed: int = 0, slack_s: float = 6.0) -> RunOutput:
     """Run ``seq`` under decision mode ``mode_name``; deterministic for a given sequence, mode and seed."""
-    bundle, clip = default_assets(bundle_path)
+    bundle, clips = default_assets(bundle_path)
+    clip = clips[None]
     mjcf = terrain_mjcf(seq.terrain) if seq.terrain.boxes else None
     be: Any = MujocoBackend(mjcf, elastic_band=ElasticBand(), control_dt_s=bundle.control_dt)
     if seq.sensor.active:
         be = SensorBackend(be, seq.sensor, seed=seed, num_joints=bundle.robot.num_joints)
-    mode = make_eval_mode(mode_name, clip)
-    reward = TickReward(clip, bundle.robot.default_pose, reward_cfg)
+    mode = make_eval_mode(mode_name, clip, clips)
+    reward = TickReward(clip, bundle.robot.default_pose, reward_cfg, clips)
     pushes = PushScheduler(seq.pushes)
     oracle = SlidingHorizonOracle(oracle_cfg or OracleConfig(), reward, mode) if mode_name == "oracle" else None
     capacity = int((seq.task.duration_s + slack_s + START_S) / bundle.control_dt) + 10

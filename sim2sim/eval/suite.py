@@ -13,7 +13,7 @@ A suite file is meant to be read and edited::
         segments:                       # exactly the bat-deploy/task@1 segment schema
           - {kind: stand, duration_s: 2.0}
           - {kind: walk, duration_s: 4.0, vx: 0.5, vy: 0.0, yaw_rate: 0.2}
-          - {kind: dance, frames: [1200, 1400]}
+          - {kind: dance, frames: [1200, 1400]}     # motion: NAME plays a motion of the bundle's library
         pushes:                         # torso pushes, timed from the start of a segment
           - {segment: 1, after_s: 1.5, force_n: [0, 300, 0], duration_s: 0.1, body: torso_link}
         sensor: {q_noise_rad: 0.0, dq_noise_rps: 0.0, gyro_noise_rps: 0.0, latency_ticks: 0}   # optional
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import re
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -205,7 +206,8 @@ def _parse_push(p: dict, src: str, where: str, n_seg: int) -> Push:
                 float(p.get("duration_s", 0.1)), body)
 
 
-def parse_sequence(doc: object, src: str, where: str, control_dt: float, clip_frames: int | None) -> Sequence:
+def parse_sequence(doc: object, src: str, where: str, control_dt: float, clip_frames: int | None,
+                   motions: Mapping[str | None, int | None] | None = None) -> Sequence:
     """Validate one sequence mapping (schema :data:`SEQUENCE`)."""
     d = SEQUENCE.validate(doc, src, where)
     name = str(d.get("name", where.replace("[", "-").replace("]", "")))
@@ -214,7 +216,7 @@ def parse_sequence(doc: object, src: str, where: str, control_dt: float, clip_fr
                                                 "'-'; it names output files)")
     try:
         task = parse_task({"schema": TASK_SCHEMA, "name": name, "segments": d.get("segments")}, src, control_dt,
-                          clip_frames)
+                          clip_frames, motions)
     except ConfigError as err:
         raise ConfigError(src, f"{where}.{err.field}" if err.field else where, err.problem) from None
     pushes = tuple(_parse_push(p, src, f"{where}.pushes[{i}]", len(task.segments))
@@ -227,14 +229,16 @@ def parse_sequence(doc: object, src: str, where: str, control_dt: float, clip_fr
     return Sequence(name, task, pushes, sensor, terrain, doc=d)
 
 
-def parse_suite(doc: object, src: str | Path, control_dt: float = 0.02, clip_frames: int | None = None) -> Suite:
-    """Validate a suite mapping (schema :data:`SUITE`); errors name the file, the field and what was expected."""
+def parse_suite(doc: object, src: str | Path, control_dt: float = 0.02, clip_frames: int | None = None,
+                motions: Mapping[str | None, int | None] | None = None) -> Suite:
+    """Validate a suite mapping (schema :data:`SUITE`); errors name the file, the field and what was expected.
+    ``motions`` (name -> frames, None = the default motion) are the motions its dance segments may name."""
     src = str(src)
     d = SUITE.validate(doc, src)
     sc = d.get("success") or {}
     dflt = SuccessCriteria()
     success = SuccessCriteria(**{k: float(sc.get(k, getattr(dflt, k))) for k in SuccessCriteria.__dataclass_fields__})
-    parsed = tuple(parse_sequence(s, src, f"sequences[{i}]", control_dt, clip_frames)
+    parsed = tuple(parse_sequence(s, src, f"sequences[{i}]", control_dt, clip_frames, motions)
                    for i, s in enumerate(d["sequences"]))
     names = [s.name for s in parsed]
     dup = next((n for n in names if names.count(n) > 1), None)
@@ -260,10 +264,11 @@ def resolve_suite_path(name_or_path: str) -> Path:
     return builtin
 
 
-def load_suite(name_or_path: str, control_dt: float = 0.02, clip_frames: int | None = None) -> Suite:
-    """Load and validate a suite by built-in name or path."""
+def load_suite(name_or_path: str, control_dt: float = 0.02, clip_frames: int | None = None,
+               motions: Mapping[str | None, int | None] | None = None) -> Suite:
+    """Load and validate a suite by built-in name or path (``motions`` as in :func:`parse_suite`)."""
     path = resolve_suite_path(name_or_path)
-    return parse_suite(load_yaml(path), path, control_dt, clip_frames)
+    return parse_suite(load_yaml(path), path, control_dt, clip_frames, motions)
 
 
 # ---------------------------------------------------------------------------------------------- generation

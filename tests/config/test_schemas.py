@@ -69,7 +69,7 @@ def test_broken_files_are_rejected_by_both_validators(kind: str, doc: dict) -> N
     ({"segments": [{"kind": "stand", "duration_s": 2, "vx": 0.3}]}, "segments[0].vx",
      ["not a key of a stand segment", "allowed: kind, name, duration_s"]),
     ({"segments": [{"kind": "dance", "frames": [0, 10], "duration_s": 1}]}, "segments[0].duration_s",
-     ["not a key of a dance segment", "allowed: kind, name, frames"]),
+     ["not a key of a dance segment", "allowed: kind, name, motion, frames, blend_s"]),
     ({"segmnts": []}, "segmnts", ["did you mean 'segments'?"]),
     ({"segments": [{"kind": "walk", "duration": 2}]}, "segments[0].duration", ["did you mean 'duration_s'?"]),
 ])
