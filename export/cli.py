@@ -183,6 +183,14 @@ def _motions(a: argparse.Namespace) -> int:
     for m in added:
         print(f"motion {m.name}: {m.frames} frames at {m.fps:g} Hz ({m.frames / m.fps:.1f} s)")
     print(f"wrote {a.out / 'motions.npz'} and {manifest}; check it with: bat-deploy check {a.out}")
+    from bat_deploy.config.bundle import load_bundle
+    from bat_deploy.core.spec import load_yaml
+
+    if set(load_yaml(manifest).get("controllers") or {}) >= {"pi_d", "pi_c"}:
+        try:
+            load_bundle(a.out)
+        except ConfigError as exc:  # e.g. a baked tracker still in pi_c: the next export replaces it
+            print(f"the library was written, but the bundle does not load yet: {exc}", file=sys.stderr)
     return 0
 
 

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from bat_deploy.config.motions import Motion, MotionLibrary
-from bat_deploy.config.tasks import Task
+from bat_deploy.config.tasks import DEFAULT_BLEND_S, Task
 from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.snapshot import Stateful
 from bat_deploy.observations import rotations as rot
@@ -235,7 +235,7 @@ class LibraryReference(Stateful):
             self._bind(tr.task)
         if tr.ref_segment < 0:
             m = self.library[None]
-            return m, tr.frame, float(m.frames - 1), 0.0
+            return m, tr.frame, float(m.frames - 1), DEFAULT_BLEND_S
         motion, end, blend_s = self._segments[tr.ref_segment]
         return motion, tr.frame, end, blend_s
 

@@ -70,6 +70,12 @@ def paper(tmp_path_factory):
             m.load_state_dict(torch.load({str(root / "pi_c_weights.pt")!r}))
             return m
     """))
+    # pi_C reads the reference (ref_* terms): the bundle carries it as a motion library, here converted from a
+    # small LAFAN1-layout CSV (root xyz, quaternion xyzw, 29 joints per row, 30 fps)
+    rows = np.tile(np.concatenate([[0.0, 0.0, 0.78, 0.0, 0.0, 0.0, 1.0], G1_29DOF.default_pose]), (31, 1))
+    rows[:, 0] = np.linspace(0.0, 0.5, 31)
+    np.savetxt(root / "walk.csv", rows, delimiter=",")
+    assert bat_export(["motions", "--lafan-csv", str(root / "walk.csv"), "--out", str(out)]) == 0
     assert bat_export(["controller", "--spec", "paper_pi_c", "--out", str(out), "--module",
                        f"{root / 'my_actor.py'}:make", "--samples", "50"]) == 0
     # switcher: pi_sw 650 -> 2, Op-VQ-VAE encoder (16 x 36 window -> 4 tokens of 16), codebook 32, option head
