@@ -9,7 +9,9 @@ Sections:
   the inline loop (worth it only where a second core is free: measure on the robot PC);
 * DDS codecs and loopback latency (``codec_*``, ``idl_*``, ``dds_state_to_cmd_us``) when the DDS layer's
   benchmark is available;
-* telemetry on/off tick p99 when the telemetry benchmark is available.
+* telemetry on/off tick p99 when the telemetry benchmark is available;
+* ``reference_us`` — showing the reference motion per tick from a motion library (with and without motion
+  windows, during a blend) against the baked graph's copy (``bat_deploy.apps.bench_reference``).
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ def main_bench(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``bat-deploy bench``."""
     p = argparse.ArgumentParser(prog="bat-deploy bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--json", type=Path, help="write the figures here")
-    p.add_argument("--only", default="sim,dds,telemetry", help="sections to run (comma-separated)")
+    p.add_argument("--only", default="sim,dds,telemetry,reference", help="sections to run (comma-separated)")
     a = p.parse_args(argv)
     from rich.console import Console
 
@@ -94,6 +96,12 @@ def main_bench(argv: Sequence[str] | None = None) -> int:
             result.update(dds)
             for k, v in dds.items():
                 console.print(f"{k}: {v}")
+    if "reference" in sections:
+        from bat_deploy.apps.bench_reference import bench_reference
+
+        with console.status("reference motion per tick (library vs the baked graph's copy)..."):
+            result["reference_us"] = bench_reference()
+        console.print(f"reference per tick (us, median): {result['reference_us']}")
     if "telemetry" in sections:
         try:
             from bat_deploy.apps.bench_telemetry import bench_telemetry

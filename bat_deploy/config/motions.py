@@ -72,6 +72,7 @@ class Motion:
         joint_pos, joint_vel: (T, n) rad, rad/s. root_pos: (T, 3) m, motion world frame.
         root_quat_wxyz: (T, 4) unit quaternions. root_lin_vel_b: (T, 3) m/s, heading frame. yaw_rate: (T,) rad/s.
         root_rpy: (T, 3) roll, pitch, yaw of ``root_quat_wxyz`` (rad, ZYX), derived at load for blending.
+        table: (T, 2n + 11) every signal of a frame in one row (the layout of ``MotionFrame.data``).
     """
 
     name: str
@@ -83,9 +84,15 @@ class Motion:
     root_lin_vel_b: np.ndarray
     yaw_rate: np.ndarray
     root_rpy: np.ndarray = field(init=False, repr=False, compare=False)
+    table: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "root_rpy", quat_to_rpy(self.root_quat_wxyz))
+        # one row per frame in the layout of MotionFrame.data: joint_pos, joint_vel, root_pos, root_quat_wxyz,
+        # root_lin_vel_b, yaw_rate (the runtime shows a frame with one copy)
+        object.__setattr__(self, "table", np.ascontiguousarray(np.concatenate(
+            [self.joint_pos, self.joint_vel, self.root_pos, self.root_quat_wxyz, self.root_lin_vel_b,
+             self.yaw_rate[:, None]], axis=1)))
 
     @property
     def frames(self) -> int:

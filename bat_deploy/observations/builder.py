@@ -85,28 +85,6 @@ def window_offsets(g: GroupSpec) -> list[int]:
     return offs if g.order == "oldest_first" else offs[::-1]
 
 
-class _Group(Stateful):
-
-    STATE_FIELDS = ("frame", "ring", "terms")
-    def __init__(self, g: GroupSpec, terms: list[_Term], frame: np.ndarray, out: np.ndarray, ctx: ObsContext) -> None:
-        self.spec = g
-        self.terms = terms
-        self.frame = frame
-        self.out = out
-        motion = g.window != "ticks"
-        self.ring = HistoryRing(g.history, frame.size) if g.history > 1 and not motion else None
-        self.out_rows = out.reshape(g.history, frame.size) if g.history > 1 else out.reshape(1, frame.size)
-        # motion window: (row context, [(term, its slice of the row)]) per row, views made once here
-        self.rows: list[tuple[_RowContext, list[tuple[_Term, np.ndarray]]]] = []
-        if motion:
-            for k, off in enumerate(window_offsets(g)):
-                cuts, pos = [], 0
-                for t in terms:
-                    cuts.append((t, self.out_rows[k, pos : pos + t.dim]))
-                    pos += t.dim
-                self.rows.append((_RowContext(ctx.motion_window.frame(off)), cuts))
-
-
 def _apply(t: _Term, ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
     """Compute one term into ``out`` with its scale and clip."""
     t.compute(ctx, ctl, out)
@@ -115,6 +93,57 @@ def _apply(t: _Term, ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> 
     if t.clip is not None:
         np.minimum(out, t.clip, out=out)
         np.maximum(out, -t.clip, out=out)
+
+
+class _Group(Stateful):
+
+    STATE_FIELDS = ("frame", "ring", "terms", "stamp")
+    def __init__(self, g: GroupSpec, terms: list[_Term], frame: np.ndarray, out: np.ndarray, ctx: ObsContext) -> None:
+        self.spec = g
+        self.terms = terms
+        self.frame = frame
+        self.out = out
+        motion = g.window != "ticks"
+        self.ring = HistoryRing(g.history, frame.size) if g.history > 1 and not motion else None
+        self.out_rows = out.reshape(g.history, frame.size) if g.history > 1 else out.reshape(1, frame.size)
+        # motion window: (row context, [(term, its slice of the row)]) per row, views made once here; when the
+        # window moves on one frame the rows shift by one (through ``scratch``) and only the newest is computed
+        self.rows: list[tuple[_RowContext, list[tuple[_Term, np.ndarray]]]] = []
+        self.stamp = -1
+        if motion:
+            offsets = window_offsets(g)
+            newest = max(offsets)
+            for k, off in enumerate(offsets):
+                cuts, pos = [], 0
+                for t in terms:
+                    cuts.append((t, self.out_rows[k, pos : pos + t.dim]))
+                    pos += t.dim
+                self.rows.append((_RowContext(ctx.motion_window.frame(off, edge=off == newest)), cuts))
+            self.ascending = g.history == 1 or offsets[1] > offsets[0]
+            self.scratch = np.zeros((g.history - 1, frame.size), dtype=out.dtype)
+            self.newest = self.rows[-1:] if self.ascending else self.rows[:1]
+
+    def compute_rows(self, ctx: ObsContext, ctl: ControllerState) -> None:
+        """Fill a motion window's rows: all of them, or shift by one and compute the newest."""
+        w = ctx.motion_window
+        if w.stamp == self.stamp + 1 and w.advance == 0:
+            self.stamp = w.stamp
+            return
+        if w.stamp == self.stamp + 1 and w.advance == 1 and self.scratch.shape[0] > 0:
+            rows, tmp = self.out_rows, self.scratch
+            if self.ascending:
+                tmp[:] = rows[1:]
+                rows[:-1] = tmp
+            else:
+                tmp[:] = rows[:-1]
+                rows[1:] = tmp
+            todo = self.newest
+        else:
+            todo = self.rows
+        for row_ctx, cuts in todo:
+            for t, out in cuts:
+                _apply(t, row_ctx, ctl, out)  # type: ignore[arg-type]
+        self.stamp = w.stamp
 
 
 class ObservationBuilder(Stateful):
@@ -196,9 +225,7 @@ class ObservationBuilder(Stateful):
         ctx, ctl = self.ctx, self.ctl
         for g in self.groups:
             if g.rows:
-                for row_ctx, cuts in g.rows:
-                    for t, out in cuts:
-                        _apply(t, row_ctx, ctl, out)  # type: ignore[arg-type]
+                g.compute_rows(ctx, ctl)
                 continue
             for t in g.terms:
                 _apply(t, ctx, ctl, t.frame)
@@ -230,6 +257,8 @@ class ObservationBuilder(Stateful):
 
     def reset(self) -> np.ndarray:
         """Build the current observation and fill every history with it; returns the vector."""
+        for g in self.groups:
+            g.stamp = -2  # motion windows: every row afresh
         self._compute_frames()
         self._emit(fill=True)
         return self.out

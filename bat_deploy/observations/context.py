@@ -68,37 +68,57 @@ class MotionFrame(Stateful):
     valid: bool = False
 
     def __post_init__(self) -> None:
-        self.joint_pos = np.zeros(self.num_joints)
-        self.joint_vel = np.zeros(self.num_joints)
+        # every array is a view of one buffer laid out as a motion library's frame table
+        # (bat_deploy.config.motions.Motion.table), so a library frame is shown with one copy
+        n = self.num_joints
+        self.data = np.zeros(2 * n + 11)
+        self.data[2 * n : 2 * n + 3] = self.root_pos_w
+        self.data[2 * n + 3 : 2 * n + 7] = self.root_quat_wxyz
+        self.data[2 * n + 7 : 2 * n + 10] = self.root_lin_vel_b
+        self.joint_pos = self.data[:n]
+        self.joint_vel = self.data[n : 2 * n]
+        self.root_pos_w = self.data[2 * n : 2 * n + 3]
+        self.root_quat_wxyz = self.data[2 * n + 3 : 2 * n + 7]
+        self.root_lin_vel_b = self.data[2 * n + 7 : 2 * n + 10]
 
 
 class MotionWindow(Stateful):
-    """Reference frames at motion-time offsets from the frame shown this tick (``ctx.motion``), for the
-    observation groups that stack a motion window (``window: motion_past`` / ``motion_future``).
+    """Reference frames at motion-time offsets from the frame shown this tick, for the observation groups
+    that stack a motion window (``window: motion_past`` / ``motion_future``).
 
     Builders register the offsets they read at start-up (:meth:`frame`); the runtime's reference reader
-    fills every registered frame once per tick. Offset 0 is ``ctx.motion`` itself.
+    fills them once per tick (library frames with the blend, velocities as in the library also while a
+    pose is held) and says how the window moved, so a builder recomputes only what changed.
 
     Attributes:
         offsets: Registered offsets (frames at the control rate, negative = past), in registration order.
         frames: The frame of each offset, same order.
+        edge: True for the offsets some group computes a fresh row from when the window moves on one frame.
+        stamp: Counts the reader's updates (a builder that missed one recomputes every row).
+        advance: How the window moved at the last update: 0 not at all, 1 one frame on with the same blend
+            (every frame at offset o is the previous frame at o + 1), -1 otherwise (every row is recomputed).
     """
 
-    STATE_FIELDS = ("frames",)
+    STATE_FIELDS = ("frames", "stamp", "advance")
 
-    def __init__(self, current: MotionFrame) -> None:
-        self._current = current
+    def __init__(self, num_joints: int) -> None:
+        self.num_joints = num_joints
         self.offsets: list[int] = []
         self.frames: list[MotionFrame] = []
+        self.edge: list[bool] = []
+        self.stamp = 0
+        self.advance = -1
 
-    def frame(self, offset: int) -> MotionFrame:
-        """The frame at ``offset`` frames from the current one (registered on first use; start-up only)."""
-        if offset == 0:
-            return self._current
+    def frame(self, offset: int, edge: bool = False) -> MotionFrame:
+        """The frame at ``offset`` frames from the current one (registered on first use; start-up only);
+        ``edge``: the reader fills it even when the window just moves on one frame."""
         if offset not in self.offsets:
             self.offsets.append(offset)
-            self.frames.append(MotionFrame(self._current.num_joints))
-        return self.frames[self.offsets.index(offset)]
+            self.frames.append(MotionFrame(self.num_joints))
+            self.edge.append(False)
+        k = self.offsets.index(offset)
+        self.edge[k] = self.edge[k] or edge
+        return self.frames[k]
 
 
 class ObsContext(Stateful):
@@ -133,7 +153,7 @@ class ObsContext(Stateful):
         self._tmp = np.zeros(4)
         self.command = VelocityCommand()
         self.motion = MotionFrame(n)
-        self.motion_window = MotionWindow(self.motion)
+        self.motion_window = MotionWindow(n)
         self.selection = np.array([1.0, 0.0])
         self.executed_action = np.zeros(n)
         self.policy_state = np.zeros(3)

@@ -248,8 +248,12 @@ class LibraryReference(Stateful):
     def update(self, tr: TaskRunner) -> None:
         """Show the frame the task asked for at the previous tick (blending a jump), and every window frame."""
         motion, frame, end, blend_s = self._next
-        if motion is not self._motion or not 0.0 <= frame - self._frame <= 1.0:
+        step = frame - self._frame
+        jumped = motion is not self._motion or not 0.0 <= step <= 1.0
+        if jumped:
             self._jump(motion, frame, blend_s)
+        w = self.ctx.motion_window
+        w.advance = -1 if jumped or end != self._end else (0 if step == 0.0 else 1)
         self._motion, self._frame, self._end = motion, frame, end
         self._show()
         self._next = self._asked(tr)
@@ -272,7 +276,12 @@ class LibraryReference(Stateful):
             m.yaw_rate = 0.0
         m.valid = True
         w = self.ctx.motion_window
+        w.stamp += 1
+        if w.advance == 0:
+            return
         for k in range(len(w.offsets)):
+            if w.advance == 1 and not w.edge[k]:
+                continue  # a builder shifts its rows: only the newest rows need a frame
             g = min(self._frame + w.offsets[k], self._end)
             if self._src is not None and g < self.blend.entry:  # before the last jump: what was shown then
                 self._sample(w.frames[k], self._src, self._src_frame + (g - self.blend.entry), raw=True)
@@ -284,12 +293,9 @@ class LibraryReference(Stateful):
         """Library frame ``frame`` of ``motion`` (rounded, clamped to the motion) into ``out``; with the
         current blend's offset unless ``raw``."""
         i = min(max(math.floor(frame + 0.5), 0), motion.frames - 1)
-        out.joint_pos[:] = motion.joint_pos[i]
-        out.joint_vel[:] = motion.joint_vel[i]
-        out.root_pos_w[:] = motion.root_pos[i]
-        out.root_quat_wxyz[:] = motion.root_quat_wxyz[i]
-        out.root_lin_vel_b[:] = motion.root_lin_vel_b[i]
-        out.yaw_rate = float(motion.yaw_rate[i])
+        row = motion.table[i]
+        out.data[:] = row
+        out.yaw_rate = float(row[-1])
         if not raw and self.blend.active:
             self.blend.apply(out, (frame - self.blend.entry) * self.dt)
 

@@ -47,7 +47,7 @@ class HeuristicMode:
         tr = self._rt.task_runner
         if tr.done or tr.segment.frames is None:
             return STABLE
-        clip = (self.clips or {}).get(tr.segment.motion, self.clip)
+        clip = self.clip if self.clips is None else self.clips.get(tr.segment.motion, self.clip)
         f = clip.index(tr.frame)
         n = max(1, round(self.lookahead_s / clip.dt))
         window = clip.joint_speed[f:min(f + n, tr.segment.frames[1], clip.frames)]

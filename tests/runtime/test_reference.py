@@ -19,6 +19,7 @@ from bat_deploy.core.enums import Slot  # noqa: E402
 from bat_deploy.core.errors import ConfigError  # noqa: E402
 from bat_deploy.core.spec import builtin_spec, parse_controller_spec  # noqa: E402
 from bat_deploy.core.state import RobotState  # noqa: E402
+from bat_deploy.observations import rotations as rot  # noqa: E402
 from bat_deploy.observations.builder import ObservationBuilder  # noqa: E402
 from bat_deploy.observations.context import ControllerState, ObsContext  # noqa: E402
 from bat_deploy.operators.scripted import ScriptedOperator  # noqa: E402
@@ -192,3 +193,115 @@ def test_a_baked_tracker_plays_only_its_clip():
     with pytest.raises(ConfigError, match="none \\(the bundle has no motion library"):
         parse_task({"segments": [{"kind": "dance", "motion": "wave", "frames": [0, 10]}]}, "t.yaml",
                    motions=bundle.motion_frames)
+
+
+def test_reading_the_library_allocates_nothing_per_tick(make_motion):
+    """500 ticks of a task with a blended jump between motions, a past and a future window: the reader and
+    the builders keep no memory."""
+    import tracemalloc
+
+    from bat_deploy.config.motions import MotionLibrary
+
+    lib = MotionLibrary(None, JT.names, {"a": make_motion("a", 400), "b": make_motion("b", 400, 1.0)},  # type: ignore[arg-type]
+                        "a")
+    ctx = ObsContext(RobotState(29), JT)
+    ctl = ControllerState(29, {}, 0.1)
+    builders = []
+    for window in ("motion_past", "motion_future"):
+        raw = {"name": window, "reference": "switcher", "inputs": [{"name": "w", "shape": [1, 8 * 32]}],
+               "outputs": {"z": [1, 2]},
+               "observation": {"groups": [{"name": "w", "history": 8, "window": window, "terms": [
+                   {"name": "h", "fn": "ref_base_height"}, {"name": "rp", "fn": "ref_roll_pitch"},
+                   {"name": "q", "fn": "ref_joint_pos"}]}]}}
+        builders.append(ObservationBuilder(parse_controller_spec(raw, window), JT, ctx, ctl))
+    task = parse_task({"segments": [{"kind": "dance", "motion": "a", "frames": [0, 300]},
+                                    {"kind": "dance", "motion": "b", "frames": [50, 390]}]}, "<t>", DT,
+                      motions={None: 400, "a": 400, "b": 400})
+    tr = TaskRunner(task, DT, "time")
+    ref = LibraryReference(lib, ctx, ctl, DT)
+    ref.start(tr)
+    vel = np.zeros(3)
+
+    def tick(k: int) -> None:
+        tr.step(k * DT, True, vel)
+        ref.update(tr)
+        for b in builders:
+            b.build()
+
+    for k in range(50):
+        tick(k)
+    tracemalloc.start()
+    s0 = tracemalloc.take_snapshot()
+    for k in range(50, 550):  # crosses the jump into b at tick 300
+        tick(k)
+    s1 = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    assert ref.blend.entry == 50.0, "the window covered the blended jump into b"
+    grown = sum(st.size_diff for st in s1.compare_to(s0, "filename") if st.size_diff > 0)
+    assert grown < 4096, f"reader and builders grew memory by {grown} B over 500 ticks"
+
+
+def test_a_motion_window_holds_reference_terms_only():
+    raw = {"name": "x", "reference": "switcher", "inputs": [{"name": "w", "shape": [1, 58]}], "outputs": {"z": [1, 2]},
+           "observation": {"groups": [{"name": "w", "history": 2, "window": "motion_past",
+                                       "terms": [{"name": "q", "fn": "dof_pos"}]}]}}
+    with pytest.raises(ConfigError) as exc:
+        parse_controller_spec(raw, "my_spec.yaml")
+    assert exc.value.field == "observation.groups[0].terms[0]" and "ref_*" in exc.value.problem
+    raw["observation"]["groups"][0]["window"] = "motion_later"
+    with pytest.raises(ConfigError, match="ticks, motion_past, motion_future"):
+        parse_controller_spec(raw, "my_spec.yaml")
+
+
+def test_windows_moved_on_incrementally_equal_windows_read_afresh(make_motion):
+    """Rows shifted tick by tick (only the newest computed) equal the library sampled at every row's motion
+    frame, through a blended jump, a segment end and a held reference."""
+    from bat_deploy.config.motions import MotionLibrary
+
+    lib = MotionLibrary(None, JT.names, {"a": make_motion("a", 80), "b": make_motion("b", 90, 2.0, 0.25)},  # type: ignore[arg-type]
+                        "a")
+    ctx = ObsContext(RobotState(29), JT)
+    ctl = ControllerState(29, {}, 0.1)
+    specs = {}
+    for window, order in (("motion_past", "oldest_first"), ("motion_future", "newest_first")):
+        raw = {"name": window, "reference": "switcher", "inputs": [{"name": "w", "shape": [1, 6 * 5]}],
+               "outputs": {"z": [1, 2]},
+               "observation": {"groups": [{"name": "w", "history": 6, "window": window, "order": order, "terms": [
+                   {"name": "h", "fn": "ref_base_height"}, {"name": "rp", "fn": "ref_roll_pitch"},
+                   {"name": "q", "fn": "ref_joint_pos",
+                    "params": {"joints": ["left_knee_joint", "waist_yaw_joint"]}}]}]}}
+        specs[window] = parse_controller_spec(raw, window)
+    builders = {w: ObservationBuilder(s, JT, ctx, ctl) for w, s in specs.items()}
+    task = parse_task({"segments": [{"kind": "dance", "motion": "a", "frames": [0, 30]},
+                                    {"kind": "dance", "motion": "b", "frames": [20, 40], "blend_s": 0.2},
+                                    {"kind": "stand", "duration_s": 0.3}]}, "<t>", DT,
+                      motions={None: 80, "a": 80, "b": 90})
+    tr = TaskRunner(task, DT, "controller")
+    ref = LibraryReference(lib, ctx, ctl, DT)
+    ref.start(tr)
+    for b in builders.values():
+        b.reset()
+    vel = np.zeros(3)
+    probe = type(ctx.motion)(29)
+    idx = [JT.index("left_knee_joint"), JT.index("waist_yaw_joint")]
+
+    def row(g: float) -> np.ndarray:
+        if ref._src is not None and g < ref.blend.entry:
+            ref._sample(probe, ref._src, ref._src_frame + (g - ref.blend.entry), raw=True)
+        else:
+            ref._sample(probe, ref._motion, min(g, ref._end), raw=False)
+        rp = np.zeros(2)
+        rot.roll_pitch_of(probe.root_quat_wxyz, rp)
+        return np.concatenate([[probe.root_pos_w[2]], rp, probe.joint_pos[idx]])
+
+    moved = set()
+    for k in range(90):
+        tr.step(k * DT, True, vel)
+        ref.update(tr)
+        moved.add(ctx.motion_window.advance)
+        f = ref._frame
+        want = {"motion_past": [row(f + o) for o in range(-5, 1)],
+                "motion_future": [row(f + o) for o in range(5, -1, -1)]}
+        for w, b in builders.items():
+            np.testing.assert_allclose(b.build().reshape(6, 5), np.stack(want[w]), atol=1e-6, err_msg=f"{w} {k}")
+    assert moved == {-1, 0, 1}, "the run shifted, held and refreshed the windows"
