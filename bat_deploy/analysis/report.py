@@ -4,7 +4,7 @@ Plots (written next to the run, ``<run folder>/report/`` by default):
 
 * ``switching_timeline.png`` — the long-horizon view: mean joint tracking error |q - q_ref| (rad, mean
   over joints) over time with the active controller shaded behind it, the state-machine mode strip and
-  the fusion value Omega;
+  the fusion value Omega with its threshold delta and every decision (which branch the fusion trusted);
 * ``tick_latency.png`` — histogram of the whole-tick time (``stage_us`` total, us) against the deadline,
   and the median/p99 of every stage;
 * ``fault_timeline.png`` — modes, fault codes, named fault events and cumulative overruns over time.
@@ -73,11 +73,49 @@ def summarize(run: RunData) -> dict[str, Any]:
     omega = ticks["omega"][np.isfinite(ticks["omega"])]
     out["omega_mean"] = float(omega.mean()) if len(omega) else None
     out["decisions"] = len(run.decisions)
+    out["switch_mode"] = meta.get("mode")
+    fused = [d for d in run.decisions if d.get("omega") is not None]
+    if fused:
+        out["fusion"] = {"delta": _delta_of(run), "decisions": len(fused),
+                         "trusted_pi_sw": sum(d.get("source") == "pi_sw" for d in fused)}
     out["faults"] = [{"t": e.get("t"), "fault": e.get("fault", e.get("name", ""))}
                      for e in run.events if e.get("kind") == "fault"]
     codes = np.unique(ticks["fault"][ticks["fault"] != 0])
     out["fault_codes"] = [int(c) for c in codes]
     return out
+
+
+def _delta_of(run: RunData) -> float | None:
+    """The fusion threshold of a run: from its metadata, else from its decision events."""
+    sw = run.meta.get("switcher")
+    if isinstance(sw, dict) and isinstance(sw.get("delta"), int | float):
+        return float(sw["delta"])
+    for d in run.decisions:
+        if isinstance(d.get("delta"), int | float):
+            return float(d["delta"])
+    return None
+
+
+def _plot_omega(ax: Any, run: RunData, t: np.ndarray) -> None:
+    """Omega per tick (held between decisions), delta, and a marker per decision by trusted branch."""
+    ticks = run.ticks
+    ax.plot(t, ticks["omega"], color="#6a3d9a", lw=1.0, label="Omega")
+    if not np.isfinite(ticks["omega"]).any():
+        ax.text(0.5, 0.5, "Omega not computed in this run (decision mode without fusion)",
+                transform=ax.transAxes, ha="center", va="center", fontsize=9, color="#555555")
+        return
+    delta = _delta_of(run)
+    if delta is not None:
+        ax.axhline(delta, color="#c62828", ls="--", lw=1.0, label=f"delta {delta:.2f}")
+    t0 = float(ticks["t"][0])
+    for source, color, marker in (("pi_sw", "#1b9e77", "o"), ("p_phi", "#d95f02", "s")):
+        pts = [(float(d["t"]) - t0, float(d["omega"])) for d in run.decisions
+               if d.get("source") == source and isinstance(d.get("omega"), int | float)
+               and isinstance(d.get("t"), int | float)]
+        if pts:
+            x, y = zip(*pts, strict=True)
+            ax.scatter(x, y, s=9, color=color, marker=marker, zorder=3, label=f"trusts {source}")
+    ax.legend(loc="upper right", fontsize=7, ncol=4)
 
 
 def _shade_controllers(ax: Any, ticks: np.ndarray, t: np.ndarray, dt: float) -> None:
@@ -129,10 +167,7 @@ def plot_switching_timeline(run: RunData, path: Path) -> Path:
     ax.legend(handles=[*ax.get_legend_handles_labels()[0], *handles], loc="upper right", fontsize=8, ncol=4)
     ax.grid(alpha=0.3)
     _shade_controllers(ax_om, ticks, t, dt)
-    ax_om.plot(t, ticks["omega"], color="#6a3d9a", lw=1.0)
-    if not np.isfinite(ticks["omega"]).any():
-        ax_om.text(0.5, 0.5, "Omega not computed in this run (decision mode without fusion)",
-                   transform=ax_om.transAxes, ha="center", va="center", fontsize=9, color="#555555")
+    _plot_omega(ax_om, run, t)
     ax_om.set_ylim(-0.05, 1.05)
     ax_om.set_ylabel("Omega")
     ax_om.grid(alpha=0.3)

@@ -5,6 +5,9 @@ Sections:
 * ``sim_rtf`` — the default task in lockstep MuJoCo with both controllers running every tick, against
   ``physics_rtf``, MuJoCo's physics-only rate for the same model (the ceiling);
 * ``tick_us`` — per-stage tick timings (p50/p99) from that run;
+* ``decision_tick_us`` — with a bundle that has a learned switcher (run in ``bat`` mode): the whole tick
+  and its ``switch`` stage at decision ticks (both switcher graphs run, 5 Hz) against plain RUN ticks
+  (only the switcher's observations are built);
 * ``parallel_inference`` — the same run with the tracker's graph on a worker thread, and its speed-up over
   the inline loop (worth it only where a second core is free: measure on the robot PC);
 * DDS codecs and loopback latency (``codec_*``, ``idl_*``, ``dds_state_to_cmd_us``) when the DDS layer's
@@ -24,9 +27,35 @@ from typing import Any
 import numpy as np
 
 
-def bench_sim(task_path: str | None = None, parallel_inference: bool = False) -> dict[str, Any]:
+def _percentiles(x: np.ndarray) -> dict[str, float]:
+    return {"p50": round(float(np.percentile(x, 50)), 1), "p99": round(float(np.percentile(x, 99)), 1),
+            "n": int(x.size)}
+
+
+def decision_costs(rows: np.ndarray, decision_ticks: np.ndarray) -> dict[str, Any]:
+    """Whole-tick and ``switch``-stage time (us) of decision ticks vs the other RUN ticks of a trace."""
+    from bat_deploy.core.enums import Mode
+    from bat_deploy.core.tick_record import STAGES
+
+    run = rows["mode"] == Mode.RUN
+    decided = np.isin(rows["tick"], decision_ticks) & run
+    plain = run & ~decided
+    out: dict[str, Any] = {}
+    for name, mask in (("decision", decided), ("plain", plain)):
+        if mask.any():
+            out[name] = {stage: _percentiles(rows["stage_us"][mask, STAGES.index(stage)].astype(np.float64))
+                         for stage in ("total", "switch")}
+    if "decision" in out and "plain" in out:
+        out["decision_extra_us_p50"] = round(out["decision"]["switch"]["p50"] - out["plain"]["switch"]["p50"], 1)
+    return out
+
+
+def bench_sim(task_path: str | None = None, parallel_inference: bool = False,
+              bundle_path: str | None = None) -> dict[str, Any]:
     """Real-time factor of the default task with both controllers, and the physics-only ceiling
-    (``parallel_inference``: the tracker's graph on a worker thread, see ``bat_deploy.policy.parallel``)."""
+    (``parallel_inference``: the tracker's graph on a worker thread, see ``bat_deploy.policy.parallel``).
+    A bundle with a learned switcher runs in ``bat`` mode and adds ``decision_tick_us``
+    (:func:`decision_costs`)."""
     from bat_deploy.config.bundle import load_bundle
     from bat_deploy.config.tasks import load_task
     from bat_deploy.core.tick_record import STAGES
@@ -36,13 +65,20 @@ def bench_sim(task_path: str | None = None, parallel_inference: bool = False) ->
     from sim2sim.mujoco_backend import MujocoBackend
     from sim2sim.physics import PHYSICS_DT_S, ElasticBand, measure_physics_rate
 
-    bundle = load_bundle()
+    bundle = load_bundle(bundle_path)
     task = load_task(task_path, bundle.control_dt, bundle.controllers["pi_c"].clip_frames)
     physics_before = measure_physics_rate(steps=3000) * PHYSICS_DT_S
     be = MujocoBackend(elastic_band=ElasticBand())
     trace = TraceSink(bundle.robot.num_joints, int((task.duration_s + 40) / bundle.control_dt))
+    decided: list[int] = []
+
+    def on_tick(rt: Runtime) -> None:
+        if rt.learned is not None and rt.switcher.consulted:
+            decided.append(int(rt.rec["tick"]))
+
     rt = Runtime(be, bundle, task, operators=[ScriptedOperator(on_run=be.release_elastic_band)], sinks=[trace],
-                 config=RunConfig(max_s=task.duration_s + 30, parallel_inference=parallel_inference))
+                 config=RunConfig(max_s=task.duration_s + 30, parallel_inference=parallel_inference),
+                 on_tick=on_tick)
     t0 = time.perf_counter()
     rt.run()
     wall = time.perf_counter() - t0
@@ -53,10 +89,13 @@ def bench_sim(task_path: str | None = None, parallel_inference: bool = False) ->
     stages = {name: {"p50": round(float(np.percentile(rows["stage_us"][:, i], 50)), 1),
                      "p99": round(float(np.percentile(rows["stage_us"][:, i], 99)), 1)}
               for i, name in enumerate(STAGES)}
-    return {"sim_rtf": round(sim_s / wall, 2), "physics_rtf": round(physics_rtf, 2),
-            "sim_over_physics": round(sim_s / wall / physics_rtf, 3), "sim_s": round(sim_s, 2),
-            "wall_s": round(wall, 3), "task_ok": rt.stop_reason == "task complete" and not rt.falls,
-            "tick_us": stages}
+    out = {"sim_rtf": round(sim_s / wall, 2), "physics_rtf": round(physics_rtf, 2),
+           "sim_over_physics": round(sim_s / wall / physics_rtf, 3), "sim_s": round(sim_s, 2),
+           "wall_s": round(wall, 3), "task_ok": rt.stop_reason == "task complete" and not rt.falls,
+           "tick_us": stages, "switch_mode": rt.switcher.mode.name}
+    if rt.learned is not None:
+        out["decision_tick_us"] = decision_costs(rows, np.asarray(decided))
+    return out
 
 
 def main_bench(argv: Sequence[str] | None = None) -> int:
@@ -64,6 +103,9 @@ def main_bench(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bat-deploy bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--json", type=Path, help="write the figures here")
     p.add_argument("--only", default="sim,dds,telemetry", help="sections to run (comma-separated)")
+    p.add_argument("--bundle", help="bundle of the sim runs (default: the default bundle); one with a learned "
+                                    "switcher adds the decision-tick cost")
+    p.add_argument("--task", help="task of the sim runs (default: the demo)")
     a = p.parse_args(argv)
     from rich.console import Console
 
@@ -72,12 +114,22 @@ def main_bench(argv: Sequence[str] | None = None) -> int:
     result: dict[str, Any] = {}
     if "sim" in sections:
         with console.status("sim2sim real-time factor (default task, both controllers)..."):
-            result.update(bench_sim())
+            result.update(bench_sim(a.task, bundle_path=a.bundle))
         console.print(f"sim2sim: [bold]{result['sim_rtf']}x[/] real time  (physics-only ceiling "
                       f"{result['physics_rtf']}x, ratio {result['sim_over_physics']}); tick p50/p99 "
                       f"{result['tick_us']['total']['p50']}/{result['tick_us']['total']['p99']} us")
+        dec = result.get("decision_tick_us")
+        if dec and "decision" in dec and "plain" in dec:
+            d, pl = dec["decision"], dec["plain"]
+            console.print(f"  switcher ({result['switch_mode']}): decision tick p50/p99 {d['total']['p50']}/"
+                          f"{d['total']['p99']} us (switch stage {d['switch']['p50']}/{d['switch']['p99']} us, "
+                          f"{d['total']['n']} ticks); plain RUN tick {pl['total']['p50']}/{pl['total']['p99']} us "
+                          f"(switch stage {pl['switch']['p50']}/{pl['switch']['p99']} us)")
+        else:
+            console.print(f"  switcher: none in this bundle (mode {result['switch_mode']}); --bundle DIR with a "
+                          "learned switcher measures the decision tick")
         with console.status("the same with the tracker's graph on a worker thread..."):
-            par = bench_sim(parallel_inference=True)
+            par = bench_sim(a.task, parallel_inference=True, bundle_path=a.bundle)
         result["parallel_inference"] = {k: par[k] for k in ("sim_rtf", "physics_rtf", "task_ok", "tick_us")}
         ratio = par["sim_rtf"] / result["sim_rtf"]
         result["parallel_inference"]["speedup"] = round(ratio, 3)

@@ -20,7 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from bat_deploy.core.errors import BatDeployError
+from bat_deploy.core.errors import BatDeployError, ConfigError
+from bat_deploy.switching.modes import LEARNED_MODES, MODE_NAMES
 
 SUBCOMMANDS = ("check", "report", "bench", "send")
 
@@ -37,7 +38,10 @@ def _run_parser() -> argparse.ArgumentParser:
                         "'stand' (stand in place, steered by the remote's sticks; the default on the robot); "
                         "repeat to offer more tasks for selection (keys 1-9, zenoh cmd/task) - the first one runs "
                         "unless another is selected before RUN")
-    p.add_argument("--mode", default="schedule", help="switching decision mode: schedule, fixed_d, fixed_c")
+    p.add_argument("--mode", choices=MODE_NAMES, default=None,
+                   help="switching decision mode (default: bat when the bundle has a learned switcher, else "
+                        "schedule): schedule (the task's script), fixed_d, fixed_c, option (the option predictor "
+                        "p_phi), pi_sw (the switching policy), bat (their confidence fusion)")
     p.add_argument("--summary", type=Path, help="also write the summary JSON here")
     p.add_argument("--runs", type=Path, default=Path("runs"), help="parent folder of run folders (default: runs)")
     p.add_argument("--no-record", action="store_true", help="do not write the MCAP record")
@@ -120,9 +124,14 @@ def run_main(args: argparse.Namespace) -> int:
     from bat_deploy.operators.stack import OperatorOptions, OperatorStack
     from bat_deploy.runtime.loop import RunConfig
     from bat_deploy.runtime.session import SessionOptions, run_session
-    from bat_deploy.switching.modes import make_mode
+    from bat_deploy.switching.modes import default_mode_name, make_mode
 
     bundle = load_bundle(args.bundle, target_robot=args.robot)
+    mode_name = args.mode or default_mode_name(bundle.switcher is not None)
+    if mode_name in LEARNED_MODES and bundle.switcher is None:
+        raise ConfigError(bundle.manifest_path, "switcher", f"is null; --mode {mode_name} needs a learned switcher "
+                                                            "(bat-export switcher writes one); expected a switcher "
+                                                            "section, or --mode schedule, fixed_d or fixed_c")
     clip = bundle.controllers["pi_c"].clip_frames
     # On the robot nothing walks or dances by itself unless a task says so: the default there is to stand
     # and be steered by the remote's sticks. The simulation default is the demo.
@@ -134,10 +143,7 @@ def run_main(args: argparse.Namespace) -> int:
     if args.robot and not args.task and not args.quiet:
         print("bat-deploy: task 'stand' (the robot default): stand in place, left stick walks, right stick turns; "
               "give --task FILE (or --task demo) for a scripted run", file=sys.stderr)
-    try:
-        mode = make_mode(args.mode)
-    except ValueError as exc:
-        raise BatDeployError(str(exc)) from None
+    mode = make_mode(mode_name)
     opts = SessionOptions(run_root=args.runs, label=args.sim or args.robot, record=not args.no_record,
                           progress=not args.quiet, summary_path=args.summary, max_s=args.max_s)
     op_opts = OperatorOptions(telemetry=args.telemetry, commands=args.commands, zenoh_config=args.zenoh_config,

@@ -34,11 +34,17 @@ STALE_S = 0.5
 """A link with no tick for this long (s) shows as stale."""
 
 
-def _bar(value: float, width: int = 24, style: str = "magenta") -> Text:
+def _bar(value: float, width: int = 24, style: str = "magenta", mark: float | None = None) -> Text:
+    """A [0, 1] bar; ``mark`` (e.g. the fusion threshold delta) is drawn as a ``|`` at its position."""
     if not math.isfinite(value):
         return Text("-".ljust(width), style="grey50")
     n = round(max(0.0, min(1.0, value)) * width)
-    return Text("█" * n + "·" * (width - n), style=style)
+    bar = Text("█" * n + "·" * (width - n), style=style)
+    if mark is not None and math.isfinite(mark):
+        i = min(width - 1, round(max(0.0, min(1.0, mark)) * width))
+        bar.stylize("bold red", i, i + 1)
+        bar.plain = bar.plain[:i] + "|" + bar.plain[i + 1:]
+    return bar
 
 
 def _num(value: float, fmt: str = "{:.3f}") -> str:
@@ -83,13 +89,19 @@ def _state_panel(s: MonitorSnapshot) -> Panel:
 
 def _switch_panel(s: MonitorSnapshot) -> Panel:
     t = _grid(("left", "bold"), ("left", ""), ("right", ""))
-    t.add_row("Omega", _bar(s.omega, style="magenta"), _num(s.omega))
+    d = s.decision
+    delta = d.get("delta") if d else None
+    delta = float(delta) if isinstance(delta, int | float) else None
+    t.add_row("Omega", _bar(s.omega, style="magenta", mark=delta),
+              _num(s.omega) + (f" (delta {delta:.2f})" if delta is not None else ""))
     for name, v in zip(SIGNAL_NAMES, s.signals, strict=True):
         t.add_row(f"  {name}", _bar(v, style="plum2"), _num(v))
-    d = s.decision
     if d:
         t.add_row("decision", Text(f"{d.get('choice', '?')} via {d.get('source', '?')}"
                                    + ("  (gated)" if d.get("gated") else "")), f"t {d.get('t', 0):.1f}")
+        prop = d.get("proposals")
+        if isinstance(prop, dict):  # what each learned branch wanted (the fusion picks one by Omega)
+            t.add_row("proposals", Text(f"pi_sw -> {prop.get('pi_sw', '?')}   p_phi -> {prop.get('p_phi', '?')}"), "")
         g = d.get("gate")
         if isinstance(g, dict):  # the stability gate's inputs: why a hand-back waits
             state = Text("open", style="green") if g.get("open") else Text("closed", style="yellow")

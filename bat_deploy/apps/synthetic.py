@@ -86,6 +86,7 @@ class SyntheticRun:
             choice = want if self._dwell >= 50 else self._active
             events.append({"t": t, "kind": "decision", "tick": tick, "omega": self._omega,
                            "signals": signals.tolist(), "source": "pi_sw" if self._omega <= 0.5 else "p_phi",
+                           "delta": 0.5, "proposals": {"pi_sw": SLOTS[want], "p_phi": SLOTS[want]},
                            "choice": SLOTS[choice], "gated": choice != want})
             if choice != self._active:
                 events.append({"t": t, "kind": "switch", "from": SLOTS[self._active],

@@ -9,7 +9,9 @@ tick, in order:
 3. the task advances (RUN only): velocity command, motion time step, the controller the schedule wants;
    a fresh non-zero operator velocity replaces the task's command outside dance segments
 4. BOTH controllers observe and infer, so their histories stay warm whichever is active
-5. the switcher decides with its guards (minimum dwell, stability gate for hand-backs)
+5. the switcher decides with its guards (minimum dwell, stability gate for hand-backs); with a learned
+   mode (``option``, ``pi_sw``, ``bat``) its observations are built every RUN tick and its two graphs run
+   only at decision ticks (every ``decision_period_ticks``, 5 Hz, from the first RUN tick)
 6. safety writes the command for the current mode (PASSIVE, RAMP, HOLD, RUN, DAMP) and the backend sends it
 7. the tick record is handed to non-blocking sinks (telemetry, recorder)
 
@@ -33,6 +35,7 @@ from bat_deploy.config.bundle import Bundle
 from bat_deploy.config.tasks import Task
 from bat_deploy.core.backend import RobotBackend
 from bat_deploy.core.enums import SLOTS, Mode, Slot
+from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.snapshot import Stateful
 from bat_deploy.core.state import RobotCommand, RobotState
 from bat_deploy.core.tick_record import STAGES, RunSink, new_tick_record
@@ -42,8 +45,10 @@ from bat_deploy.policy.controller import Controller
 from bat_deploy.policy.parallel import InferenceWorker
 from bat_deploy.runtime.task_runner import TaskRunner
 from bat_deploy.safety.state_machine import SafetyConfig, StateMachine
+from bat_deploy.switching.fusion import SIGNALS
 from bat_deploy.switching.gate import GateConfig, OpenGate, StabilityGate
-from bat_deploy.switching.modes import DecisionMode, ScheduleMode
+from bat_deploy.switching.learned import LearnedSwitcher
+from bat_deploy.switching.modes import DecisionMode, LearnedMode, default_mode_name, make_mode
 from bat_deploy.switching.switcher import Switcher, SwitcherConfig
 from robot_configs import MJCF_PATH
 
@@ -89,7 +94,8 @@ class Runtime(Stateful):
 
     Args:
         backend: The robot or simulator. bundle: The loaded controller pair. task: What to run.
-        mode: Decision mode of the switcher (default: the task's schedule).
+        mode: Decision mode of the switcher (default: ``bat`` when the bundle has a learned switcher,
+            else the task's schedule). A learned mode is attached to the bundle's switcher here.
         operators: Operator sources polled each tick, in priority order.
         sinks: Non-blocking consumers of the tick records and events.
         config: Run knobs. mjcf_path: Model for the stability gate's kinematics.
@@ -99,7 +105,8 @@ class Runtime(Stateful):
 
     STATE_FIELDS = ("tick", "overruns", "run_t0", "falls", "switches", "stop_reason", "deadline", "damp_since",
                     "_q_ref", "_n_transitions", "_op_vel", "_inference_failed", "rec", "req", "state", "command",
-                    "ctx", "controllers", "gate", "switcher", "sm", "task", "task_runner", "operators", "backend")
+                    "ctx", "controllers", "gate", "switcher", "learned", "sm", "task", "task_runner", "operators",
+                    "backend")
 
     def __init__(self, backend: RobotBackend, bundle: Bundle, task: Task, *, mode: DecisionMode | None = None,
                  operators: Sequence[OperatorSource] = (), sinks: Sequence[RunSink] = (),
@@ -127,7 +134,18 @@ class Runtime(Stateful):
         def ticks(s: float | None) -> int | None:
             return None if s is None else max(1, round(s / self.dt))
 
-        self.switcher = Switcher(mode or ScheduleMode(), self.gate if sc.gated else OpenGate(),
+        mode = mode if mode is not None else make_mode(default_mode_name(bundle.switcher is not None))
+        self.learned: LearnedSwitcher | None = None
+        if isinstance(mode, LearnedMode):
+            if mode.switcher is None:
+                if bundle.switcher is None:
+                    raise ConfigError(bundle.manifest_path, "switcher",
+                                      f"is null; decision mode {mode.name!r} needs a learned switcher (written by "
+                                      "bat-export switcher); expected a switcher section, or --mode schedule, "
+                                      "fixed_d or fixed_c")
+                mode.attach(LearnedSwitcher(bundle.switcher, self.joints, self.ctx, str(bundle.manifest_path)))
+            self.learned = mode.switcher
+        self.switcher = Switcher(mode, self.gate if sc.gated else OpenGate(),
                                  min_dwell_ticks=ticks(sc.min_dwell_s) or 1, relax_after_ticks=ticks(sc.relax_after_s),
                                  force_after_ticks=ticks(sc.force_after_s))
         self.sm = StateMachine(self.joints, self.cfg.safety, self.dt)
@@ -164,13 +182,20 @@ class Runtime(Stateful):
 
     def _emit_decision(self, t: float) -> None:
         # One record per decision period (5 Hz) of what the switcher was asked and what it did, with the
-        # inputs of its guards; Omega and the learned signals stay None until a learned mode provides them.
-        sw, g = self.switcher, self.gate
-        self._emit({"t": t, "kind": "decision", "tick": self.tick, "omega": None, "signals": [None, None, None],
-                    "source": sw.mode.name, "choice": SLOTS[sw.last_want], "active": SLOTS[sw.active],
-                    "gated": sw.last_want != sw.active, "waited_s": sw.waited_ticks * self.dt,
-                    "gate": {"open": g.open, "feet_dz_m": g.feet_dz_m, "pelvis_speed": g.pelvis_speed,
-                             "joint_speed_rms": g.joint_speed_rms}})
+        # inputs of its guards; Omega and the learned signals are None for modes without them.
+        sw, g, ls = self.switcher, self.gate, self.learned
+        event = {"t": t, "kind": "decision", "tick": self.tick, "omega": None, "signals": [None, None, None],
+                 "source": sw.mode.name, "choice": SLOTS[sw.last_want], "active": SLOTS[sw.active],
+                 "gated": sw.last_want != sw.active, "waited_s": sw.waited_ticks * self.dt,
+                 "gate": {"open": g.open, "feet_dz_m": g.feet_dz_m, "pelvis_speed": g.pelvis_speed,
+                          "joint_speed_rms": g.joint_speed_rms}}
+        if ls is not None:
+            valid = ls.branch >= 0
+            event.update(source=sw.mode.source, delta=ls.delta, omega=ls.omega if valid else None,
+                         signals=[float(v) for v in ls.signals] if valid else [None, None, None],
+                         raw_signals={k: float(v) for k, v in zip(SIGNALS, ls.raw, strict=True)} if valid else None,
+                         proposals={"pi_sw": SLOTS[ls.pi_sw_choice], "p_phi": SLOTS[ls.option_choice]})
+        self._emit(event)
 
     def _emit_transitions(self) -> None:
         sm = self.sm
@@ -226,7 +251,8 @@ class Runtime(Stateful):
         be.connect()
         meta = {"bundle": self.bundle.name, "robot": self.joints.robot, "task": self.task.name,
                 "backend": be.name, "control_dt": self.dt, "joint_names": list(self.joints.names),
-                "mode": self.switcher.mode.name}
+                "mode": self.switcher.mode.name,
+                "switcher": self.learned.describe() if self.learned is not None else None}
         for s in self.sinks:
             s.on_start(meta)
         be.read(self.state)
@@ -332,6 +358,9 @@ class Runtime(Stateful):
         req.clear()
         if sm.mode == Mode.RUN and not was_run:
             self.run_t0 = t
+            self.switcher.begin_run()
+            if self.learned is not None:
+                self.learned.restart()
         t1 = perf()
 
         desired = STABLE
@@ -377,10 +406,14 @@ class Runtime(Stateful):
         if self.switcher.active == AGILE:  # the gate only guards hand-backs to the stable controller
             self.gate.update(self.state)
         if sm.mode == Mode.RUN:
+            learned = self.learned
+            if learned is not None:
+                learned.observe()  # every RUN tick: histories stay warm; graphs run only when consulted
             new = self.switcher.step(desired)
             if new is not None:
                 self._switch_to(new, t)
-            if self.tick % self.cfg.switcher.decision_period_ticks == 0:
+            if (self.switcher.consulted if learned is not None
+                    else self.tick % self.cfg.switcher.decision_period_ticks == 0):
                 self._emit_decision(t)
         active = self.controllers[self.switcher.active]
         ps = self.ctx.policy_state
@@ -439,8 +472,13 @@ class Runtime(Stateful):
         rec["gyro"] = st.gyro
         rec["base_pos_w"] = st.sim.base_pos_w if st.sim.valid else np.nan
         rec["cmd_vel"] = self.ctx.command.vel
-        rec["omega"] = np.nan
-        rec["signals"] = np.nan
+        ls = self.learned
+        if ls is not None and self.sm.mode == Mode.RUN:
+            rec["omega"] = ls.omega  # the latest decision's, held until the next (NaN before the first)
+            rec["signals"] = ls.signals
+        else:
+            rec["omega"] = np.nan
+            rec["signals"] = np.nan
         rec["overruns"] = self.overruns
         rec["fault"] = self.sm.fault
 

@@ -125,6 +125,9 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
     summary["overruns"] = rt.overruns
     summary["recorded"] = opts.record
     summary["bundle"] = bundle.name
+    summary["switch_mode"] = rt.switcher.mode.name
+    if rt.learned is not None:  # the learned switcher's decisions: how often the fusion trusted pi_sw
+        summary["switcher"] = {**rt.learned.counters(), "delta": rt.learned.delta}
     write_summary(summary, run_dir / "summary.json")
     if opts.summary_path is not None:
         write_summary(summary, Path(opts.summary_path))

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from bat_deploy.core.errors import ConfigError
+from bat_deploy.core.snapshot import Stateful
 
 CALIBRATION_SCHEMA = "bat-deploy/fusion-calibration@1"
 """Schema tag of the fusion calibration JSON."""
@@ -53,7 +54,7 @@ def kl_divergence(p: np.ndarray, q: np.ndarray) -> float:
     return float(np.sum(p * (np.log(p) - np.log(q))))
 
 
-class TokenWindow:
+class TokenWindow(Stateful):
     """Histogram of the codebook tokens of the last ``window`` decisions, updated in place.
 
     Args:
@@ -61,6 +62,8 @@ class TokenWindow:
         tokens_per_decision: N_z, tokens the encoder emits per decision.
         window: Decisions the histogram spans.
     """
+
+    STATE_FIELDS = ("counts", "_ring", "_filled", "_i")
 
     def __init__(self, codebook_size: int, tokens_per_decision: int, window: int) -> None:
         self.counts = np.zeros(codebook_size, dtype=np.int64)

@@ -54,13 +54,16 @@ class Switcher(Stateful):
         last_reason: Why the latest switch was allowed (``mode``, ``gate``, ``gate wait: feet down``,
             ``gate wait: forced``, ``forced``).
         forced: A slot that drives regardless of the mode and the guards (:meth:`force`), or None.
+        consulted: The mode was asked for a proposal at the latest :meth:`step` (the run's first tick, then
+            every ``mode.period_ticks``).
 
     The two wait bounds exist because the agile tracker holding the last frame of a phrase is not a stable
     state, while a hand-back at an arbitrary instant mostly survives (``docs/eval.md`` has the figures and
     the command that measures them).
     """
 
-    STATE_FIELDS = ("active", "dwell_ticks", "blocked_by_gate", "last_want", "last_reason", "forced", "_tick")
+    STATE_FIELDS = ("active", "dwell_ticks", "blocked_by_gate", "last_want", "last_reason", "forced", "consulted",
+                    "_tick")
 
     mode: DecisionMode
     gate: StabilityGate
@@ -73,7 +76,12 @@ class Switcher(Stateful):
     last_want: int = STABLE
     last_reason: str = ""
     forced: int | None = None
+    consulted: bool = False
     _tick: int = 0
+
+    def begin_run(self) -> None:
+        """Entering RUN: the mode is consulted at this run's first tick and every ``period_ticks`` after."""
+        self._tick = 0
 
     def force(self, slot: int | None) -> None:
         """From the next :meth:`step` on, ``slot`` drives at once and stays, whatever the mode proposes and
@@ -90,8 +98,10 @@ class Switcher(Stateful):
         self._tick += 1
         self.dwell_ticks += 1
         forced = self.forced is not None
-        if self._tick % self.mode.period_ticks and not forced:
+        self.consulted = False
+        if (self._tick - 1) % self.mode.period_ticks and not forced:
             return None
+        self.consulted = not forced
         want = self.forced if forced else self.mode.propose(desired_by_task, self.active)
         self.last_want = want
         if want == self.active:

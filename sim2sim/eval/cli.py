@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from bat_deploy.core.errors import ConfigError
+from bat_deploy.switching.modes import LEARNED_MODES
 from sim2sim.eval.jobs import default_workers, make_jobs, run_local, run_ray
 from sim2sim.eval.metrics import aggregate
 from sim2sim.eval.modes import MODE_NAMES
@@ -45,6 +46,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--suite", default="heldout", help="built-in suite (train, heldout) or a suite YAML file")
     p.add_argument("--modes", default="fixed_d,fixed_c,schedule,heuristic,oracle",
                    help=f"comma-separated decision modes: {', '.join(MODE_NAMES)}")
+    p.add_argument("--bundle", type=Path, help="deployment bundle (default: the default bundle); the learned modes "
+                                               "option, pi_sw and bat need one with a switcher")
     p.add_argument("--json", type=Path, help="write results JSON here")
     p.add_argument("--plots", type=Path, help="write PNG plots into this folder")
     p.add_argument("--markdown", type=Path, help="write both tables as Markdown here (as in docs/eval.md)")
@@ -86,7 +89,18 @@ def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
     cfg = OracleConfig(args.horizon, args.stride, args.gamma, args.temperature, args.alpha)
     if args.dop is not None and "oracle" not in modes:
         raise ConfigError("command line", "--dop", "needs the oracle mode in --modes (D_Op comes from the oracle)")
-    jobs = make_jobs(suite, modes, cfg, str(args.dop) if args.dop else None, args.limit, args.seed)
+    bundle = str(args.bundle.resolve()) if getattr(args, "bundle", None) else None
+    learned = [m for m in modes if m in LEARNED_MODES]
+    if learned:  # refused before any job starts: a learned mode needs the bundle's switcher
+        from bat_deploy.config.bundle import load_bundle
+
+        b = load_bundle(bundle)
+        if b.switcher is None:
+            raise ConfigError(b.manifest_path, "switcher", f"is null; --modes {','.join(learned)} need a learned "
+                                                           "switcher (bat-export switcher); expected a bundle with "
+                                                           "one (--bundle DIR)")
+    jobs = [replace(j, bundle=bundle) for j in make_jobs(suite, modes, cfg, str(args.dop) if args.dop else None,
+                                                         args.limit, args.seed)]
     workers = args.workers or default_workers()
     con.print(f"suite [bold]{suite.name}[/bold] ({suite.split}, clock={suite.clock}): {len(jobs)} runs of "
               f"{len(jobs) // len(modes)} sequences x {len(modes)} modes on "

@@ -35,6 +35,7 @@ class Job:
         oracle: OracleConfig fields (used by the ``oracle`` mode).
         dop_dir: Folder for D_Op files (``oracle`` mode only), or None.
         seed: Seed of the sensor-noise generator.
+        bundle: Bundle folder the run uses (None = the default bundle).
     """
 
     suite_path: str
@@ -43,6 +44,7 @@ class Job:
     oracle: tuple[tuple[str, Any], ...] = ()
     dop_dir: str | None = None
     seed: int = 0
+    bundle: str | None = None
 
     @property
     def oracle_cfg(self) -> OracleConfig:
@@ -82,7 +84,7 @@ def execute(job: Job) -> dict[str, Any]:
         if dop_done(path, cfg.digest()):
             _, meta = read_dop(path)
             return {**meta["metrics"], "resumed": True}
-    out = run_sequence(seq, job.mode, clock=suite.clock, oracle_cfg=cfg, seed=job.seed)
+    out = run_sequence(seq, job.mode, clock=suite.clock, bundle_path=job.bundle, oracle_cfg=cfg, seed=job.seed)
     m = run_metrics(out, suite.success)
     if job.dop_dir is not None:
         keep = ("t", "segment", "kind", "frame", "active", "label_raw", "label", "label_smooth", "p_soft", "p_smooth",

@@ -11,12 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from bat_deploy.switching.modes import FixedMode, ScheduleMode
+from bat_deploy.switching.modes import LEARNED_MODES, FixedMode, ScheduleMode, make_mode
 from bat_deploy.switching.switcher import AGILE, STABLE
 from sim2sim.eval.reference import ClipReference
 
-MODE_NAMES = ("fixed_d", "fixed_c", "schedule", "heuristic", "oracle")
-"""Decision modes ``bat-eval`` knows (learned modes join later)."""
+MODE_NAMES = ("fixed_d", "fixed_c", "schedule", "heuristic", "oracle", *LEARNED_MODES)
+"""Decision modes ``bat-eval`` knows; the learned ones (``option``, ``pi_sw``, ``bat``) need a bundle with a
+switcher (``bat-eval --bundle``)."""
 
 
 @dataclass
@@ -81,6 +82,8 @@ def make_eval_mode(name: str, clip: ClipReference) -> Any:
         return HeuristicMode(clip)
     if name == "oracle":
         return LabelMode()
+    if name in LEARNED_MODES:
+        return make_mode(name)  # the runtime attaches the bundle's learned switcher
     raise ValueError(f"unknown decision mode {name!r}; choose from {', '.join(MODE_NAMES)}")
 
 
