@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -26,3 +28,33 @@ def known_state() -> RobotState:
     st.sim.base_lin_vel_b[:] = (0.4, 0.05, -0.01)
     st.sim.valid = True
     return st
+
+
+@pytest.fixture(scope="session")
+def switcher_bundle(tmp_path_factory) -> Path:
+    """The default controller pair plus a small random learned switcher (spec ``paper_pi_sw`` 650 -> 2; an
+    Op-VQ-VAE option model on the ``paper_op_vqvae`` window, 4 tokens from a 16-entry codebook), exported
+    with ``bat-export switcher`` and calibrated on random decisions: what a trained switcher looks like to
+    the runtime, without training one."""
+    import shutil
+
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("onnx")
+    from bat_deploy.config.bundle_files import MANIFEST_NAME
+    from export.switcher import OptionModel, export_switcher
+
+    root = tmp_path_factory.mktemp("switcher")
+    out = root / "bundle"
+    out.mkdir()
+    shutil.copyfile(Path(__file__).resolve().parents[1] / "bat_deploy" / "data" / "default_bundle.yaml",
+                    out / MANIFEST_NAME)
+    torch.manual_seed(0)
+    nn = torch.nn
+    pi_sw = nn.Sequential(nn.Linear(650, 32), nn.ELU(), nn.Linear(32, 2))
+    rng = np.random.default_rng(0)
+    np.savez(root / "calib.npz", sw_obs=rng.standard_normal((120, 650)).astype(np.float32),
+             motion_windows=rng.standard_normal((120, 576)).astype(np.float32),
+             episode_ids=np.repeat(np.arange(3), 40))
+    export_switcher(pi_sw, OptionModel(nn.Linear(576, 64), torch.randn(16, 16), nn.Linear(64, 2)), out,
+                    root / "calib.npz", kl_window=10, n_random=10)
+    return out

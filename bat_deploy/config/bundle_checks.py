@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from bat_deploy.config.bundle_files import checked_file, file_refs, read_manifest, resolve_file
-from bat_deploy.config.contract import read_contract, verify_contract
+from bat_deploy.config.contract import CONTRACT_KEY, read_contract, verify_contract
 from bat_deploy.config.manifest import (
     BUNDLE,
     BUNDLE_SCHEMA,
@@ -538,6 +538,8 @@ def switcher_checks(checks: Checks, section: Any, base: Path, src: Path, robot: 
         om, "tokens_output", "tokens", opt_spec, None, src, "switcher.option_model"))
     logits = checks.step("switcher.option_model", "logits output", lambda: _output_name(
         om, "logits_output", "option_logits", opt_spec, 2, src, "switcher.option_model"))
+    if opt_policy is not None and k is not None:
+        checks.step("switcher.option_model", "codebook vs graph", lambda: _codebook_vs_graph(opt_policy, k, src))
     if opt_policy is not None and k is not None and tokens is not None:
         checks.step("switcher.option_model", "token values", lambda: _token_values(opt_policy, tokens, k, src))
     cal = checks.step("switcher.fusion", "calibration", lambda: _calibration(section, base, src, k),
@@ -565,6 +567,22 @@ def _codebook_size(om: dict, src: Path) -> int:
         raise ConfigError(src, "switcher.option_model.codebook_size", f"is {k!r}; expected the number of codebook "
                                                                       "entries (>= 2)")
     return k
+
+
+def _codebook_vs_graph(policy: Any, k: int, src: Path) -> str:
+    """The manifest's codebook size against the one the graph was exported with (its embedded contract)."""
+    raw = policy.metadata.get(CONTRACT_KEY)
+    try:
+        exported = json.loads(raw).get("codebook_size") if raw is not None else None
+    except (json.JSONDecodeError, AttributeError):
+        exported = None  # a broken contract is reported by the contract check
+    if exported is None:
+        return "graph does not say (not exported by bat-export)"
+    if exported != k:
+        raise ConfigError(src, "switcher.option_model.codebook_size",
+                          f"is {k}; {policy.path.name} was exported with a codebook of {exported} entries "
+                          f"(expected codebook_size: {exported})")
+    return f"{k} entries, as exported"
 
 
 def _token_values(policy: Any, tokens: str, k: int, src: Path) -> str:

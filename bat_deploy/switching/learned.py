@@ -165,9 +165,13 @@ class LearnedSwitcher(Stateful):
             self.window.build()
 
     def decide(self) -> None:
-        """Run both graphs on the inputs built this tick and fuse (every decision period)."""
+        """Run both graphs on the inputs built this tick and fuse their outputs (every decision period)."""
         self.sw_policy.run()
         self.option_policy.run()
+        self.fuse()
+
+    def fuse(self) -> None:
+        """The decision from the graphs' output buffers as they are now: signals, Omega, the three proposals."""
         sw, opt, tok = self._sw_logits, self._opt_logits, self._tok
         h_sw = softmax_entropy(sw)
         h_opt = softmax_entropy(opt)

@@ -21,7 +21,7 @@ from typing import Any
 from rich.table import Table
 
 MODE_LABELS = {"fixed_d": "pi_D (fixed)", "fixed_c": "pi_C (fixed)", "schedule": "Schedule", "heuristic": "Heur",
-               "oracle": "Oracle"}
+               "oracle": "Oracle", "option": "Option pred.", "pi_sw": "pi_sw", "bat": "BAT"}
 
 
 def _ms(m: float, s: float, fmt: str = "{:.2f}") -> str:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import tracemalloc
 
+import pytest
+
 from bat_deploy.config.bundle import load_bundle
 from bat_deploy.config.tasks import parse_task
 from bat_deploy.operators.scripted import ScriptedOperator
@@ -13,8 +15,11 @@ from sim2sim.mujoco_backend import MujocoBackend
 from sim2sim.physics import ElasticBand
 
 
-def test_loop_memory_flat_over_400_ticks():
-    bundle = load_bundle()
+@pytest.mark.parametrize("with_switcher", [False, True], ids=["schedule", "bat"])
+def test_loop_memory_flat_over_400_ticks(with_switcher, request):
+    """With a learned switcher (``bat``) its observations are built every tick and its graphs run at 5 Hz
+    inside the same window: still nothing kept."""
+    bundle = load_bundle(request.getfixturevalue("switcher_bundle") if with_switcher else None)
     task = parse_task({"segments": [{"kind": "walk", "duration_s": 6, "vx": 0.4},
                                     {"kind": "dance", "frames": [0, 300]}, {"kind": "stand", "duration_s": 3}]},
                       "<t>", 0.02, 6574)
@@ -33,5 +38,6 @@ def test_loop_memory_flat_over_400_ticks():
                  config=RunConfig(max_s=30), on_tick=on_tick)
     rt.run()
     assert rt.switches, "the window covers a switch into the dance tracker"
+    assert (rt.learned is not None and rt.learned.decisions >= 40) == with_switcher
     growth = sum(s.size_diff for s in snaps["b"].compare_to(snaps["a"], "lineno") if s.size_diff > 0)
     assert growth < 8192, f"loop kept {growth} B over 400 ticks"

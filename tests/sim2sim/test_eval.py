@@ -129,3 +129,21 @@ def test_heuristic_follows_the_reference_dynamics() -> None:
     assert h.propose(0, 1) == 1                 # calm now but dynamic within the look-ahead: keep it
     Seg.frames = None
     assert h.propose(1, 1) == 0                 # walking / standing: the stable controller
+
+
+def test_learned_modes_run_with_a_switcher_bundle_and_are_refused_without(
+        tmp_path: Path, capsys: pytest.CaptureFixture, switcher_bundle: Path) -> None:
+    """``--modes bat,pi_sw,option`` on the default bundle (no switcher): exit 2 naming the manifest before any
+    run. With ``--bundle`` holding a switcher, each learned mode runs the sequence through the runtime."""
+    suite = tmp_path / "tiny.yaml"
+    suite.write_text(yaml.safe_dump(TINY))
+    assert main(["--suite", str(suite), "--modes", "schedule,bat", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "default_bundle.yaml" in err and "'switcher'" in err and "--modes bat" in err
+    out = tmp_path / "r.json"
+    assert main(["--suite", str(suite), "--modes", "bat,pi_sw,option", "--bundle", str(switcher_bundle), "--json",
+                 str(out), "--workers", "1"]) == 0
+    doc = json.loads(out.read_text())
+    for mode in ("bat", "pi_sw", "option"):
+        assert doc["modes"][mode]["n"] == 1
+    assert "BAT" in capsys.readouterr().out

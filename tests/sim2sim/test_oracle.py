@@ -21,10 +21,20 @@ TASK = {"segments": [{"kind": "stand", "duration_s": 1.0}, {"kind": "dance", "fr
                      {"kind": "walk", "duration_s": 1.0, "vx": 0.5}]}
 
 
-def test_snapshot_restores_the_whole_closed_loop_exactly() -> None:
+def _learned(rt: Runtime) -> np.ndarray:
+    """The learned switcher's inputs and its latest decision (empty without one)."""
+    ls = rt.learned
+    if ls is None:
+        return np.zeros(0)
+    return np.r_[ls.sw_obs.out, ls.window.out, ls.omega, ls.signals, ls.tokens.counts, ls.choice]
+
+
+@pytest.mark.parametrize("with_switcher", [False, True], ids=["default", "switcher"])
+def test_snapshot_restores_the_whole_closed_loop_exactly(with_switcher: bool, request) -> None:
     """Branch at a tick (run 40 ticks, restore, run again): both branches and the main trajectory after
-    the restores are bit-identical to an undisturbed run."""
-    bundle = load_bundle()
+    the restores are bit-identical to an undisturbed run; with a learned switcher (``bat`` by default) its
+    histories, token window and decisions are part of the restored state."""
+    bundle = load_bundle(request.getfixturevalue("switcher_bundle") if with_switcher else None)
     task = parse_task(TASK, "test", bundle.control_dt, 6574)
 
     def run(branch_at: int | None) -> tuple[dict[int, np.ndarray], list[np.ndarray]]:
@@ -33,7 +43,7 @@ def test_snapshot_restores_the_whole_closed_loop_exactly() -> None:
         branches: list[np.ndarray] = []
 
         def on_tick(rt: Runtime) -> None:
-            main[rt.tick] = np.r_[rt.state.q, rt.controllers[0].obs.out, rt.controllers[1].obs.out]
+            main[rt.tick] = np.r_[rt.state.q, rt.controllers[0].obs.out, rt.controllers[1].obs.out, _learned(rt)]
             if rt.tick == branch_at:
                 snap = Snapshot([rt])
                 for _ in range(2):
@@ -41,13 +51,15 @@ def test_snapshot_restores_the_whole_closed_loop_exactly() -> None:
                     for _ in range(40):
                         rt.wait_next()
                         rt.step()
-                        log.append(np.r_[rt.state.q, rt.controllers[1].obs.out])
+                        log.append(np.r_[rt.state.q, rt.controllers[1].obs.out, _learned(rt), rt.switcher.active])
                     branches.append(np.array(log))
                     snap.restore()
 
         rt = Runtime(be, bundle, task, operators=[BandReleasingOperator(backend=be)], on_tick=on_tick,
                      config=RunConfig(max_s=8.0))
         rt.run()
+        assert (rt.learned is not None) == with_switcher and rt.switcher.mode.name == (
+            "bat" if with_switcher else "schedule")
         return main, branches
 
     plain, _ = run(None)
