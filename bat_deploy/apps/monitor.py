@@ -92,8 +92,9 @@ def _switch_panel(s: MonitorSnapshot) -> Panel:
     d = s.decision
     delta = d.get("delta") if d else None
     delta = float(delta) if isinstance(delta, int | float) else None
-    t.add_row("Omega", _bar(s.omega, style="magenta", mark=delta),
-              _num(s.omega) + (f" (delta {delta:.2f})" if delta is not None else ""))
+    t.add_row("Omega", _bar(s.omega, style="magenta", mark=delta), _num(s.omega))
+    if delta is not None:  # the fusion threshold: Omega <= delta trusts pi_sw, else p_phi
+        t.add_row("  delta", Text("| on the Omega bar", style="grey50"), _num(delta))
     for name, v in zip(SIGNAL_NAMES, s.signals, strict=True):
         t.add_row(f"  {name}", _bar(v, style="plum2"), _num(v))
     if d:
@@ -101,7 +102,7 @@ def _switch_panel(s: MonitorSnapshot) -> Panel:
                                    + ("  (gated)" if d.get("gated") else "")), f"t {d.get('t', 0):.1f}")
         prop = d.get("proposals")
         if isinstance(prop, dict):  # what each learned branch wanted (the fusion picks one by Omega)
-            t.add_row("proposals", Text(f"pi_sw -> {prop.get('pi_sw', '?')}   p_phi -> {prop.get('p_phi', '?')}"), "")
+            t.add_row("proposals", f"pi_sw {prop.get('pi_sw', '?')}", f"p_phi {prop.get('p_phi', '?')}")
         g = d.get("gate")
         if isinstance(g, dict):  # the stability gate's inputs: why a hand-back waits
             state = Text("open", style="green") if g.get("open") else Text("closed", style="yellow")

@@ -55,10 +55,11 @@ def test_view_shows_state_switcher_latency_and_link() -> None:
     m.add_ticks(_batch([0, 1], [0, 1], [400, 30_000]))
     m.add_event({"t": 0.02, "kind": "fault", "fault": "excessive_tilt: pelvis tilt 1.1 rad"})
     m.add_event({"t": 0.02, "kind": "decision", "omega": 0.25, "signals": [0.1, 0.2, 0.3], "source": "pi_sw",
-                 "choice": "pi_c"})
+                 "choice": "pi_c", "delta": 0.6, "proposals": {"pi_sw": "pi_c", "p_phi": "pi_d"}})
     text = _text(render(m.snapshot(), "g1", "tcp/127.0.0.1:7450"))
     for expected in ("mode    RUN", "active  pi_c", "Omega", "token_kl", "pi_c via pi_sw", ">= 20 ms",
-                     "excessive_tilt", "ALIVE", "E-STOP", "overruns 0"):
+                     "excessive_tilt", "ALIVE", "E-STOP", "overruns 0", "delta", "0.600",
+                     "pi_sw pi_c", "p_phi pi_d"):
         assert expected in text, expected
     m.set_link(alive=False)
     assert "RUNTIME GONE" in _text(render(m.snapshot(), "g1", "x"))

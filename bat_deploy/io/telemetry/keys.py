@@ -20,7 +20,9 @@ A decision event (``RunSink.on_event`` from the loop, every switcher decision, 5
 ``{"t": s, "kind": "decision", "tick": n, "omega": float|None, "signals": [pi_sw_entropy, token_kl,
 option_entropy], "source": "pi_sw"|"p_phi"|<mode name>, "choice": "pi_d"|"pi_c", "active": ..., "gated": bool,
 "waited_s": s, "gate": {...}}``; ``omega``/``signals`` are null for modes without learned signals (schedule,
-fixed). The monitor shows ``choice``, ``source`` and ``gated``, the recorder writes it to ``/bat/decisions``.
+fixed). Learned modes (``option``, ``pi_sw``, ``bat``) add ``delta``, ``raw_signals`` (nats, by name) and
+``proposals`` (``{"pi_sw": slot, "p_phi": slot}``); their ``signals`` are normalised to [0, 1].
+The monitor shows ``choice``, ``source`` and ``gated``, the recorder writes it to ``/bat/decisions``.
 """
 
 from __future__ import annotations
