@@ -1,4 +1,4 @@
-"""Shared fixtures: a known robot state and the built-in specs."""
+"""Shared fixtures: a known robot state, and bundles with and without a (small, random) learned switcher."""
 
 from __future__ import annotations
 
@@ -30,24 +30,39 @@ def known_state() -> RobotState:
     return st
 
 
+def _controllers_only(out: Path) -> Path:
+    """A bundle folder with the default controller pair (installed package files) and no switcher."""
+    import yaml
+
+    from bat_deploy.config.bundle_files import MANIFEST_NAME
+
+    default = Path(__file__).resolve().parents[1] / "bat_deploy" / "data" / "default_bundle.yaml"
+    m = yaml.safe_load(default.read_text())
+    m["switcher"] = None
+    m.pop("reports", None)
+    out.mkdir(parents=True)
+    (out / MANIFEST_NAME).write_text(yaml.safe_dump(m, sort_keys=False))
+    return out
+
+
+@pytest.fixture(scope="session")
+def no_switcher_bundle(tmp_path_factory) -> Path:
+    """The default controller pair with ``switcher: null``, whatever the default bundle ships."""
+    return _controllers_only(tmp_path_factory.mktemp("no_switcher") / "bundle")
+
+
 @pytest.fixture(scope="session")
 def switcher_bundle(tmp_path_factory) -> Path:
     """The default controller pair plus a small random learned switcher (spec ``paper_pi_sw`` 650 -> 2; an
     Op-VQ-VAE option model on the ``paper_op_vqvae`` window, 4 tokens from a 16-entry codebook), exported
     with ``bat-export switcher`` and calibrated on random decisions: what a trained switcher looks like to
     the runtime, without training one."""
-    import shutil
-
     torch = pytest.importorskip("torch")
     pytest.importorskip("onnx")
-    from bat_deploy.config.bundle_files import MANIFEST_NAME
     from export.switcher import OptionModel, export_switcher
 
     root = tmp_path_factory.mktemp("switcher")
-    out = root / "bundle"
-    out.mkdir()
-    shutil.copyfile(Path(__file__).resolve().parents[1] / "bat_deploy" / "data" / "default_bundle.yaml",
-                    out / MANIFEST_NAME)
+    out = _controllers_only(root / "bundle")
     torch.manual_seed(0)
     nn = torch.nn
     pi_sw = nn.Sequential(nn.Linear(650, 32), nn.ELU(), nn.Linear(32, 2))

@@ -19,15 +19,13 @@ TASK = {"name": "short", "segments": [{"kind": "stand", "duration_s": 1.0}, {"ki
                                       {"kind": "walk", "duration_s": 1.0, "vx": 0.3}]}
 
 
-def _run(tmp_path: Path, bundle: Path | None, *extra: str) -> tuple[int, dict, Path]:
+def _run(tmp_path: Path, bundle: Path, *extra: str) -> tuple[int, dict, Path]:
     task = tmp_path / "task.yaml"
     task.write_text(json.dumps(TASK))
     summary, runs = tmp_path / "summary.json", tmp_path / "runs"
     argv = ["--sim", "mujoco", "--task", str(task), "--runs", str(runs), "--summary", str(summary), "--quiet",
             "--no-keyboard", "--max-s", "10", *extra]
-    if bundle is not None:
-        argv += ["--bundle", str(bundle)]
-    code = main(argv)
+    code = main([*argv, "--bundle", str(bundle)])
     doc = json.loads(summary.read_text()) if summary.is_file() else {}
     return code, doc, runs
 
@@ -68,10 +66,11 @@ def test_mode_schedule_opts_out_of_the_learned_switcher(switcher_bundle: Path, t
     assert np.isnan(run.ticks["omega"]).all()
 
 
-def test_learned_mode_without_a_switcher_exits_2_and_moves_nothing(tmp_path: Path, capsys) -> None:
-    code, summary, runs = _run(tmp_path, None, "--mode", "pi_sw")
+def test_learned_mode_without_a_switcher_exits_2_and_moves_nothing(no_switcher_bundle: Path, tmp_path: Path,
+                                                                   capsys) -> None:
+    code, summary, runs = _run(tmp_path, no_switcher_bundle, "--mode", "pi_sw")
     err = capsys.readouterr().err
-    assert code == 2 and "default_bundle.yaml" in err and "'switcher'" in err and "--mode pi_sw" in err
+    assert code == 2 and str(no_switcher_bundle) in err and "'switcher'" in err and "--mode pi_sw" in err
     assert not summary and not runs.exists()
 
 

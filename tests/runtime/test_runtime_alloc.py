@@ -19,7 +19,7 @@ from sim2sim.physics import ElasticBand
 def test_loop_memory_flat_over_400_ticks(with_switcher, request):
     """With a learned switcher (``bat``) its observations are built every tick and its graphs run at 5 Hz
     inside the same window: still nothing kept."""
-    bundle = load_bundle(request.getfixturevalue("switcher_bundle") if with_switcher else None)
+    bundle = load_bundle(request.getfixturevalue("switcher_bundle" if with_switcher else "no_switcher_bundle"))
     task = parse_task({"segments": [{"kind": "walk", "duration_s": 6, "vx": 0.4},
                                     {"kind": "dance", "frames": [0, 300]}, {"kind": "stand", "duration_s": 3}]},
                       "<t>", 0.02, 6574)

@@ -132,14 +132,15 @@ def test_heuristic_follows_the_reference_dynamics() -> None:
 
 
 def test_learned_modes_run_with_a_switcher_bundle_and_are_refused_without(
-        tmp_path: Path, capsys: pytest.CaptureFixture, switcher_bundle: Path) -> None:
-    """``--modes bat,pi_sw,option`` on the default bundle (no switcher): exit 2 naming the manifest before any
+        tmp_path: Path, capsys: pytest.CaptureFixture, switcher_bundle: Path, no_switcher_bundle: Path) -> None:
+    """``--modes bat,pi_sw,option`` on a bundle without a switcher: exit 2 naming the manifest before any
     run. With ``--bundle`` holding a switcher, each learned mode runs the sequence through the runtime."""
     suite = tmp_path / "tiny.yaml"
     suite.write_text(yaml.safe_dump(TINY))
-    assert main(["--suite", str(suite), "--modes", "schedule,bat", "--workers", "1"]) == 2
+    assert main(["--suite", str(suite), "--modes", "schedule,bat", "--workers", "1", "--bundle",
+                 str(no_switcher_bundle)]) == 2
     err = capsys.readouterr().err
-    assert "default_bundle.yaml" in err and "'switcher'" in err and "--modes bat" in err
+    assert str(no_switcher_bundle) in err and "'switcher'" in err and "--modes bat" in err
     out = tmp_path / "r.json"
     assert main(["--suite", str(suite), "--modes", "bat,pi_sw,option", "--bundle", str(switcher_bundle), "--json",
                  str(out), "--workers", "1"]) == 0

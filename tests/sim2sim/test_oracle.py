@@ -34,7 +34,7 @@ def test_snapshot_restores_the_whole_closed_loop_exactly(with_switcher: bool, re
     """Branch at a tick (run 40 ticks, restore, run again): both branches and the main trajectory after
     the restores are bit-identical to an undisturbed run; with a learned switcher (``bat`` by default) its
     histories, token window and decisions are part of the restored state."""
-    bundle = load_bundle(request.getfixturevalue("switcher_bundle") if with_switcher else None)
+    bundle = load_bundle(request.getfixturevalue("switcher_bundle" if with_switcher else "no_switcher_bundle"))
     task = parse_task(TASK, "test", bundle.control_dt, 6574)
 
     def run(branch_at: int | None) -> tuple[dict[int, np.ndarray], list[np.ndarray]]:

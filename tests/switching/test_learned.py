@@ -245,14 +245,14 @@ def test_graph_that_does_not_match_its_spec_is_refused(switcher_bundle: Path, tm
         assert text in str(e.value)
 
 
-def test_learned_mode_without_a_switcher_is_refused_before_anything_runs() -> None:
+def test_learned_mode_without_a_switcher_is_refused_before_anything_runs(no_switcher_bundle: Path) -> None:
     """A Runtime asked for ``bat`` on a bundle without a switcher names the manifest and its switcher field."""
     from bat_deploy.config.tasks import load_task
     from bat_deploy.runtime.loop import Runtime
     from sim2sim.mujoco_backend import MujocoBackend
 
-    bundle = load_bundle()
+    bundle = load_bundle(no_switcher_bundle)
     task = load_task("stand", bundle.control_dt, 6574)
     with pytest.raises(ConfigError) as e:
         Runtime(MujocoBackend(), bundle, task, mode=make_mode("bat"))
-    assert e.value.field == "switcher" and "default_bundle.yaml" in e.value.source and "'bat'" in e.value.problem
+    assert e.value.field == "switcher" and str(no_switcher_bundle) in e.value.source and "'bat'" in e.value.problem
