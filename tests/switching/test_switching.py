@@ -93,8 +93,8 @@ def test_decisions_are_recorded_at_5_hz_with_the_guard_inputs() -> None:
                                                  {"kind": "stand", "duration_s": 2.0}]}, "<t>", 0.02, 6574)
     be = MujocoBackend(elastic_band=ElasticBand())
     log = EventLog()
-    rt = Runtime(be, bundle, task, operators=[ScriptedOperator(on_run=be.release_elastic_band)], sinks=[log],
-                 config=RunConfig(max_s=15))
+    rt = Runtime(be, bundle, task, mode=ScheduleMode(), operators=[ScriptedOperator(on_run=be.release_elastic_band)],
+                 sinks=[log], config=RunConfig(max_s=15))
     rt.run()
     decisions = [e for e in log.events if e["kind"] == "decision"]
     switches = [e for e in log.events if e["kind"] == "switch"]
