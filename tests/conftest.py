@@ -1,6 +1,8 @@
-"""Shared fixtures: a known robot state and the built-in specs."""
+"""Shared fixtures: a known robot state, and bundles with and without a (small, random) learned switcher."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -51,3 +53,48 @@ def synthetic_motion(name: str, frames: int, phase: float = 0.0, amp: float = 0.
 def make_motion():
     """:func:`synthetic_motion`."""
     return synthetic_motion
+
+
+def _controllers_only(out: Path) -> Path:
+    """A bundle folder with the default controller pair (installed package files) and no switcher."""
+    import yaml
+
+    from bat_deploy.config.bundle_files import MANIFEST_NAME
+
+    default = Path(__file__).resolve().parents[1] / "bat_deploy" / "data" / "default_bundle.yaml"
+    m = yaml.safe_load(default.read_text())
+    m["switcher"] = None
+    m.pop("reports", None)
+    out.mkdir(parents=True)
+    (out / MANIFEST_NAME).write_text(yaml.safe_dump(m, sort_keys=False))
+    return out
+
+
+@pytest.fixture(scope="session")
+def no_switcher_bundle(tmp_path_factory) -> Path:
+    """The default controller pair with ``switcher: null``, whatever the default bundle ships."""
+    return _controllers_only(tmp_path_factory.mktemp("no_switcher") / "bundle")
+
+
+@pytest.fixture(scope="session")
+def switcher_bundle(tmp_path_factory) -> Path:
+    """The default controller pair plus a small random learned switcher (spec ``paper_pi_sw`` 650 -> 2; an
+    Op-VQ-VAE option model on the ``paper_op_vqvae`` window, 4 tokens from a 16-entry codebook), exported
+    with ``bat-export switcher`` and calibrated on random decisions: what a trained switcher looks like to
+    the runtime, without training one."""
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("onnx")
+    from export.switcher import OptionModel, export_switcher
+
+    root = tmp_path_factory.mktemp("switcher")
+    out = _controllers_only(root / "bundle")
+    torch.manual_seed(0)
+    nn = torch.nn
+    pi_sw = nn.Sequential(nn.Linear(650, 32), nn.ELU(), nn.Linear(32, 2))
+    rng = np.random.default_rng(0)
+    np.savez(root / "calib.npz", sw_obs=rng.standard_normal((120, 650)).astype(np.float32),
+             motion_windows=rng.standard_normal((120, 576)).astype(np.float32),
+             episode_ids=np.repeat(np.arange(3), 40))
+    export_switcher(pi_sw, OptionModel(nn.Linear(576, 64), torch.randn(16, 16), nn.Linear(64, 2)), out,
+                    root / "calib.npz", kl_window=10, n_random=10)
+    return out

@@ -20,4 +20,20 @@ controllers:
     spec: holosoma_wbt_dance
     gains: from_metadata
     clip_frames: 6574
-switcher: null
+switcher:
+  # The learned BAT switcher, trained on CPU from push-blind oracle labels (python -m export.train; see
+  # docs/switcher.md): pi_sw (BC) + the Op-VQ-VAE option model, fused by confidence every 10 ticks (5 Hz).
+  schema: bat-deploy/switcher@1
+  decision_period_ticks: 10
+  pi_sw:
+    onnx: {path: switcher/pi_sw.onnx, sha256: 1ddb35ea0931af869e7087ba7be518ad44ca2e3c53075cf4c7d3da06805072ab}
+    spec: bat_pi_sw
+    logits_output: logits
+  option_model:
+    onnx: {path: switcher/option_model.onnx, sha256: 058ef6ffcb2b153ef3c3a4130a559a08eba6cc9287058268518aa493aaf1c989}
+    spec: paper_op_vqvae
+    codebook_size: 64
+    tokens_output: tokens
+    logits_output: option_logits
+  fusion:
+    calibration: {path: switcher/fusion_calibration.json, sha256: 3a94070bb2eeac243e4e73db1fbdb99af5881aff6654c82dc4c6f01e7e195041}

@@ -25,6 +25,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from bat_deploy.core.errors import ConfigError
+from bat_deploy.switching.modes import LEARNED_MODES
 from sim2sim.eval.jobs import default_workers, make_jobs, run_local, run_ray
 from sim2sim.eval.metrics import aggregate
 from sim2sim.eval.modes import MODE_NAMES
@@ -44,8 +45,9 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="bat-eval", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--suite", default="heldout", help="built-in suite (train, heldout) or a suite YAML file")
-    p.add_argument("--bundle", type=Path, help="bundle to evaluate (default: the default pair); its motion library "
-                                               "holds the motions a suite's dance segments name")
+    p.add_argument("--bundle", type=Path, help="bundle to evaluate (default: the default bundle); its motion library "
+                                               "holds the motions a suite's dance segments name; the learned modes "
+                                               "option, pi_sw and bat need one with a switcher")
     p.add_argument("--modes", default="fixed_d,fixed_c,schedule,heuristic,oracle",
                    help=f"comma-separated decision modes: {', '.join(MODE_NAMES)}")
     p.add_argument("--json", type=Path, help="write results JSON here")
@@ -102,6 +104,15 @@ def evaluate(args: argparse.Namespace, con: Console) -> dict[str, Any]:
     if args.dop is not None and len(oracles) != 1:
         raise ConfigError("command line", "--dop", f"needs exactly one of {', '.join(ORACLE_MODES)} in --modes "
                           f"(D_Op comes from the oracle); got {oracles or 'none'}")
+    learned = [m for m in modes if m in LEARNED_MODES]
+    if learned:  # refused before any job starts: a learned mode needs the bundle's switcher
+        from bat_deploy.config.bundle import load_bundle
+
+        b = load_bundle(bundle)
+        if b.switcher is None:
+            raise ConfigError(b.manifest_path, "switcher", f"is null; --modes {','.join(learned)} need a learned "
+                                                           "switcher (bat-export switcher); expected a bundle with "
+                                                           "one (--bundle DIR)")
     jobs = make_jobs(suite, modes, cfg, str(args.dop) if args.dop else None, args.limit, args.seed, bundle)
     workers = args.workers or default_workers()
     con.print(f"suite [bold]{suite.name}[/bold] ({suite.split}, clock={suite.clock}): {len(jobs)} runs of "

@@ -91,7 +91,9 @@ def test_default_task_succeeds_via_cli(tmp_path):
     code = main(["--sim", "mujoco", "--summary", str(out), "--runs", str(tmp_path / "runs"), "--quiet"])
     s = json.loads(out.read_text())
     assert code == 0, s
-    assert s["success"] and s["falls"] == 0 and s["switches"] == 2
+    # the default bundle ships the learned switcher: BAT fusion decides, into the dance and back
+    assert s["success"] and s["falls"] == 0 and s["switch_mode"] == "bat"
+    assert s["switches"] >= 2 and s["switches"] % 2 == 0 and s["stop_reason"] == "task complete"
     assert {x["kind"] for x in s["segments"]} == {"stand", "walk", "dance"}
     walk = next(x for x in s["segments"] if x["kind"] == "walk")
     assert 0.32 <= walk["speed_mps"] <= 0.48  # reference facts: 0.39-0.41 m/s, +-20%

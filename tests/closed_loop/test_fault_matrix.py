@@ -16,6 +16,7 @@ from bat_deploy.io.trace import TraceSink
 from bat_deploy.operators.scripted import ScriptedOperator
 from bat_deploy.runtime.loop import RunConfig, Runtime
 from bat_deploy.safety.state_machine import DAMP, FAULT_CODE, RUN
+from bat_deploy.switching.modes import make_mode
 from sim2sim.mujoco_backend import MujocoBackend
 from sim2sim.physics import ElasticBand
 
@@ -112,8 +113,10 @@ def test_fault_damps_latches_and_is_recorded(bundle, case: str) -> None:
         if armed.get("per_tick") is not None and rt.sm.mode != DAMP:
             armed["per_tick"]()
 
-    rt = Runtime(be, bundle, task, operators=[ScriptedOperator(on_run=be.release_elastic_band)], sinks=[trace],
-                 config=RunConfig(max_s=task.duration_s + 10), on_tick=on_tick)
+    # the scripted schedule: the faults are injected while a known controller drives (pi_C in the dance)
+    rt = Runtime(be, bundle, task, mode=make_mode("schedule"),
+                 operators=[ScriptedOperator(on_run=be.release_elastic_band)],
+                 sinks=[trace], config=RunConfig(max_s=task.duration_s + 10), on_tick=on_tick)
     rt.run()
     names = (fault,) if isinstance(fault, str) else fault
     assert "at" in armed, "the fault was injected during RUN"
