@@ -8,6 +8,11 @@ Plots (written next to the run, ``<run folder>/report/`` by default):
 * ``tick_latency.png`` — histogram of the whole-tick time (``stage_us`` total, us) against the deadline,
   and the median/p99 of every stage;
 * ``fault_timeline.png`` — modes, fault codes, named fault events and cumulative overruns over time.
+
+Every time (the summary's, the plots' axes, event lists) is in seconds since RUN (the first tick in RUN;
+negative before it), as in the run's ``summary.json`` and ``timeline.png``; a run that never reached RUN
+counts from its first record. A record cut short (no footer) is read anyway; ``--recover`` writes a
+complete copy that any MCAP reader opens (``bat_deploy.io.recording.recover``).
 """
 
 from __future__ import annotations
@@ -30,16 +35,34 @@ from bat_deploy.io.recording.reader import RunData, read_run
 from bat_deploy.io.telemetry.codec import fault_name
 
 
+def run_origin(ticks: np.ndarray) -> tuple[float, str]:
+    """The clock time every displayed time counts from, and its name: the first RUN tick ("s since RUN"),
+    else the first record ("s since the first record", a run that never reached RUN)."""
+    run = np.flatnonzero(ticks["mode"] == MODES.index("RUN"))
+    if run.size:
+        return float(ticks["t"][run[0]]), "s since RUN"
+    return (float(ticks["t"][0]) if len(ticks) else 0.0), "s since the first record"
+
+
+def _event_t(e: dict[str, Any], t0: float) -> float | None:
+    t = e.get("t")
+    return round(float(t) - t0, 3) if isinstance(t, int | float) else None
+
+
 def summarize(run: RunData) -> dict[str, Any]:
     """The summary dict of a run (see :func:`report`)."""
     ticks, meta = run.ticks, run.meta
     n = len(ticks)
+    t0, base = run_origin(ticks)
     out: dict[str, Any] = {"path": str(run.path), "truncated": run.truncated,
                            "incomplete_ticks": run.incomplete_ticks, "ticks": n,
                            "bundle": meta.get("bundle"), "task": meta.get("task"),
-                           "backend": meta.get("backend")}
+                           "backend": meta.get("backend"), "time_base": base}
+    if run.truncated:
+        out["recover"] = f"bat-deploy report --recover {run.path}"
     if n == 0:
-        out.update(duration_s=0.0, faults=[e for e in run.events if e.get("kind") == "fault"])
+        out.update(duration_s=0.0, faults=[{"t": _event_t(e, t0), "fault": e.get("fault", e.get("name", ""))}
+                                           for e in run.events if e.get("kind") == "fault"])
         return out
     dt = control_dt_of(ticks, meta)
     t = ticks["t"]
@@ -73,8 +96,10 @@ def summarize(run: RunData) -> dict[str, Any]:
     omega = ticks["omega"][np.isfinite(ticks["omega"])]
     out["omega_mean"] = float(omega.mean()) if len(omega) else None
     out["decisions"] = len(run.decisions)
-    out["faults"] = [{"t": e.get("t"), "fault": e.get("fault", e.get("name", ""))}
+    out["faults"] = [{"t": _event_t(e, t0), "fault": e.get("fault", e.get("name", ""))}
                      for e in run.events if e.get("kind") == "fault"]
+    out["transitions"] = [{"t": _event_t(e, t0), "from": e.get("from"), "to": e.get("to"), "why": e.get("why")}
+                          for e in run.events if e.get("kind") == "transition"][:200]
     codes = np.unique(ticks["fault"][ticks["fault"] != 0])
     out["fault_codes"] = [int(c) for c in codes]
     return out
@@ -111,7 +136,8 @@ def plot_switching_timeline(run: RunData, path: Path) -> Path:
     from matplotlib.patches import Patch
 
     ticks = run.ticks
-    t = ticks["t"] - ticks["t"][0]
+    t0, base = run_origin(ticks)
+    t = ticks["t"] - t0
     dt = control_dt_of(ticks, run.meta)
     fig, (ax, ax_om, ax_m) = plt.subplots(3, 1, figsize=(12, 5.2), sharex=True,
                                           gridspec_kw={"height_ratios": [5, 1.6, 0.5]})
@@ -137,7 +163,7 @@ def plot_switching_timeline(run: RunData, path: Path) -> Path:
     ax_om.set_ylabel("Omega")
     ax_om.grid(alpha=0.3)
     _mode_strip(ax_m, ticks, t, dt)
-    ax_m.set_xlabel("time since first record (s)")
+    ax_m.set_xlabel(f"time ({base})")
     return _save(fig, path)
 
 
@@ -187,7 +213,7 @@ def plot_fault_timeline(run: RunData, path: Path) -> Path:
     from matplotlib.ticker import MaxNLocator
 
     ticks = run.ticks
-    t0 = float(ticks["t"][0])
+    t0, base = run_origin(ticks)
     t = ticks["t"] - t0
     dt = control_dt_of(ticks, run.meta)
     fig, (ax_m, ax_f, ax_o) = plt.subplots(3, 1, figsize=(12, 4.6), sharex=True,
@@ -213,7 +239,7 @@ def plot_fault_timeline(run: RunData, path: Path) -> Path:
     ax_o.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax_o.set_ylim(bottom=-0.05 * max(1, int(ticks["overruns"][-1])), top=max(1, int(ticks["overruns"][-1])) * 1.1)
     ax_o.set_ylabel("overruns")
-    ax_o.set_xlabel("time since first record (s)")
+    ax_o.set_xlabel(f"time ({base})")
     ax_o.grid(alpha=0.3)
     return _save(fig, path)
 
@@ -308,6 +334,17 @@ def _foxglove(run_path: str) -> Path:
     run = read_run(run_path)
     joints = get_robot(str(run.meta.get("robot", "g1_29dof")))
     return write_foxglove_record(run, joints, MJCF_PATH, Path(run.path).with_name("foxglove.mcap"))
+def _main_recover(run: str) -> int:
+    from bat_deploy.io.recording.reader import resolve_run_path
+    from bat_deploy.io.recording.recover import recover_record
+
+    try:
+        out, n = recover_record(resolve_run_path(run))
+    except BatDeployError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return e.exit_code
+    print(f"recovered {n} messages into {out}")
+    return 0
 
 
 def main_report(argv: Sequence[str] | None = None) -> int:
@@ -318,6 +355,9 @@ def main_report(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default=None, help="folder for the PNG plots (default: <run>/report)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--recover", action="store_true",
+                        help="write a complete copy of a record cut short (SIGKILL, power loss, full disk) beside "
+                             "it as <name>.recovered.mcap, which any MCAP reader opens")
     parser.add_argument("--compare", metavar="OTHER", default=None,
                         help="compare with another run of the same task (e.g. the robot vs --sim mujoco): per "
                              "segment tracking error and joint-space divergence, switch times, compare.png")
@@ -332,6 +372,8 @@ def main_report(argv: Sequence[str] | None = None) -> int:
         except BatDeployError as e:
             print(f"bat-deploy report: error: {e}", file=sys.stderr)
             return e.exit_code
+    if args.recover:
+        return _main_recover(args.run)
     try:
         summary = report(args.run, args.out, plots=not args.no_plots)
     except BatDeployError as e:
@@ -341,4 +383,7 @@ def main_report(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(summary, indent=2))
     else:
         _print_summary(summary)
+    if summary.get("truncated"):
+        print(f"note: the record was cut short (no footer); MCAP tools other than this one refuse it: "
+              f"`{summary['recover']}` writes a complete copy", file=sys.stderr)
     return 0

@@ -76,29 +76,49 @@ def _run_parser() -> argparse.ArgumentParser:
     return p
 
 
+STATUS_STYLE = {"ok": "[green]ok", "failed": "[red]FAILED", "not completed": "[yellow]not completed",
+                "not reached": "[yellow]not reached"}
+
+
 def _print_summary(summary: dict) -> None:
+    """The end table: one row per segment (its status and every rule it broke), then falls, real-time
+    behaviour (overruns, lateness) and the record's state. Times are s since RUN."""
     from rich.console import Console
     from rich.table import Table
 
     console = Console()
-    t = Table(title=f"{summary.get('task')} on {summary.get('backend')}")
-    for col in ("segment", "kind", "ok", "joint err (rad)", "figures"):
+    t = Table(title=f"{summary.get('task')} on {summary.get('backend')} (times: s since RUN)")
+    for col in ("segment", "kind", "status", "joint err (rad)", "figures", "broken rules"):
         t.add_column(col)
     for s in summary["segments"]:
-        figs = []
-        for key, unit in (("drift_m", "m drift"), ("speed_mps", "m/s"), ("yaw_rate_rad_s", "rad/s yaw"),
-                          ("completed", "completed")):
-            if key in s:
+        figs = [f"ran {s['ran_s']:.2f}/{s['duration_s']:.2f} s"]
+        for key, unit in (("drift_m", "m drift"), ("speed_mps", "m/s"), ("commanded_mps", "m/s commanded"),
+                          ("yaw_rate_rad_s", "rad/s yaw"), ("frozen_s", "s frozen")):
+            if s.get(key) is not None and not (key == "frozen_s" and not s[key]):
                 figs.append(f"{s[key]} {unit}")
         err = s.get("joint_error_rad")
-        t.add_row(s["name"], s["kind"], "[green]yes" if s["success"] else "[red]NO",
-                  "-" if err is None else f"{err:.3f}", ", ".join(figs))
+        rules = "; ".join(f"{f['rule']}: {f['detail']}" for f in s.get("failures", []))
+        t.add_row(s["name"], s["kind"], STATUS_STYLE.get(s["status"], s["status"]),
+                  "-" if err is None else f"{err:.3f}", ", ".join(figs), rules)
     console.print(t)
+    rt = summary.get("realtime") or {}
+    timing = f"tick p50/p99: {summary['tick_us']['p50']}/{summary['tick_us']['p99']} us"
+    if rt.get("paced"):
+        lat = rt.get("lateness_ms", {})
+        over = f"overruns: {rt.get('overruns', 0)} ({rt.get('overrun_pct', 0)}% of ticks)"
+        timing += (f"   {'[red]' + over + '[/]' if rt.get('overruns') else over}"
+                   f"   late wake-ups (>1 ms): {rt.get('late_wakes', 0)}   lateness mean/max: "
+                   f"{lat.get('mean', 0)}/{lat.get('max', 0)} ms")
     console.print(f"success: {'[green]yes' if summary['success'] else '[red]NO'}[/]   falls: {summary['falls']}   "
                   f"switches: {summary['switches']}   real-time factor: {summary['real_time_factor']}x"
                   f"{' (with the MCAP record; --no-record runs faster)' if summary.get('recorded') else ''}   "
-                  f"tick p50/p99: {summary['tick_us']['p50']}/{summary['tick_us']['p99']} us   "
                   f"stop: {summary['stop_reason']}")
+    console.print(timing)
+    for f in summary.get("fall_details", [])[:5]:
+        console.print(f"[red]fall at {f['t']:.2f} s: {f['cause']}")
+    rec = summary.get("record") or {}
+    if rec and not rec.get("complete") and rec.get("path"):
+        console.print(f"[red]record incomplete: {rec.get('error')}")
     console.print(f"run folder: {summary['run_dir']}")
 
 

@@ -227,6 +227,9 @@ class RingSink:
                 self._wake.clear()
                 self._drain()
             self._drain()
+        except OSError as e:  # a full disk, a lost drive: one line, the owner reports it (e.g. the summary)
+            self.error = e
+            _log.error("%s sink stopped: %s; the run goes on without it", self._thread.name, e)
         except Exception as e:  # recorded and logged; the loop keeps running without this sink
             self.error = e
             _log.exception("%s sink stopped: %s", self._thread.name, e)

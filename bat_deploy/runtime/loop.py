@@ -41,6 +41,7 @@ from bat_deploy.operators.request import OperatorRequest, OperatorSource
 from bat_deploy.policy.controller import Controller
 from bat_deploy.policy.parallel import InferenceWorker
 from bat_deploy.runtime.task_runner import TaskRunner
+from bat_deploy.safety.fall_detector import FallConfig, FallDetector
 from bat_deploy.safety.state_machine import SafetyConfig, StateMachine
 from bat_deploy.switching.gate import GateConfig, OpenGate, StabilityGate
 from bat_deploy.switching.modes import DecisionMode, ScheduleMode
@@ -64,6 +65,8 @@ class RunConfig:
         end_after_damp_s: Stop this long after entering DAMP (s).
         safety: Fault thresholds. gate: Stability-gate thresholds. switcher: The switcher's guards.
         fall_is_fault: In simulation, a fall (non-foot contact) trips DAMP.
+        fall: Thresholds of the proprioceptive fall detector (robot and simulation): a fall it reads is
+            listed in ``Runtime.falls`` and trips ``fall_detected``.
         parallel_inference: Run the agile tracker's graph on a worker thread while the stable
             controller's graph runs on the loop's thread (``bat_deploy.policy.parallel``); needs a second
             free core to pay off. Results are identical either way.
@@ -79,9 +82,42 @@ class RunConfig:
     gate: GateConfig = field(default_factory=GateConfig)
     switcher: SwitcherConfig = field(default_factory=SwitcherConfig)
     fall_is_fault: bool = True
+    fall: FallConfig = field(default_factory=FallConfig)
     parallel_inference: bool = False
     inference_timeout_s: float = 0.05
     task_clock: str = "controller"
+
+
+class Lateness(Stateful):
+    """How late the loop ran at wall-clock pace: bounded counters, no allocation.
+
+    Attributes:
+        ticks: Deadlines waited for. overran: Ticks whose work ran past the next deadline (``overruns``
+            counts the deadlines skipped). late_wakes: Wake-ups more than ``LATE_WAKE_S`` after the deadline.
+        max_s, sum_s: Largest and summed wake-up lateness (s).
+    """
+
+    LATE_WAKE_S = 0.001
+    STATE_FIELDS = ("ticks", "overran", "late_wakes", "max_s", "sum_s")
+
+    def __init__(self) -> None:
+        self.ticks = self.overran = self.late_wakes = 0
+        self.max_s = self.sum_s = 0.0
+
+    def note(self, late_s: float, overran: bool) -> None:
+        """One wake-up ``late_s`` after its deadline (s); ``overran``: the tick before it missed a deadline."""
+        late_s = max(0.0, late_s)
+        self.ticks += 1
+        self.overran += int(overran)
+        self.late_wakes += int(late_s > self.LATE_WAKE_S)
+        self.sum_s += late_s
+        self.max_s = max(self.max_s, late_s)
+
+    def as_dict(self) -> dict[str, Any]:
+        """For the summary: ``overran_ticks``, ``late_wakes`` (> 1 ms), ``lateness_ms`` mean and max."""
+        n = max(1, self.ticks)
+        return {"overran_ticks": self.overran, "late_wakes": self.late_wakes,
+                "lateness_ms": {"mean": round(1e3 * self.sum_s / n, 3), "max": round(1e3 * self.max_s, 3)}}
 
 
 class Runtime(Stateful):
@@ -99,7 +135,8 @@ class Runtime(Stateful):
 
     STATE_FIELDS = ("tick", "overruns", "run_t0", "falls", "switches", "stop_reason", "deadline", "damp_since",
                     "_q_ref", "_n_transitions", "_op_vel", "_inference_failed", "rec", "req", "state", "command",
-                    "ctx", "controllers", "gate", "switcher", "sm", "task", "task_runner", "operators", "backend")
+                    "ctx", "controllers", "gate", "switcher", "sm", "task", "task_runner", "operators", "backend",
+                    "fall_detector", "lateness")
 
     def __init__(self, backend: RobotBackend, bundle: Bundle, task: Task, *, mode: DecisionMode | None = None,
                  operators: Sequence[OperatorSource] = (), sinks: Sequence[RunSink] = (),
@@ -122,6 +159,8 @@ class Runtime(Stateful):
         ]
         self.clip_frames = bundle.controllers["pi_c"].clip_frames
         self.gate = StabilityGate(mjcf_path or MJCF_PATH, self.joints, self.dt, self.cfg.gate)
+        self.fall_detector = FallDetector(mjcf_path or MJCF_PATH, self.joints, self.cfg.fall)
+        self.lateness = Lateness()
         sc = self.cfg.switcher
 
         def ticks(s: float | None) -> int | None:
@@ -297,6 +336,8 @@ class Runtime(Stateful):
             self.overruns += missed
             self.deadline += missed * self.dt
         clock.wait_until(self.deadline)
+        if be.realtime:
+            self.lateness.note(clock.now() - self.deadline, late)
 
     # ------------------------------------------------------------------------------------------------ the tick
     def step(self) -> str:
@@ -318,6 +359,12 @@ class Runtime(Stateful):
             if not self.falls or sm.mode != Mode.DAMP:
                 self.falls.append((t, "non-foot contact with the floor"))
             sm.trip("fall_detected", t, "non-foot contact with the floor")
+        # proprioceptive falls once RUN began (RAMP may start from a crouch on the floor)
+        if (fresh and self.run_t0 is not None and sm.mode in (Mode.RUN, Mode.DAMP)
+                and self.fall_detector.update(self.state)):
+            if not self.falls or sm.mode != Mode.DAMP:  # one fall per DAMP episode, whoever saw it first
+                self.falls.append((t, self.fall_detector.cause))
+            sm.trip("fall_detected", t, self.fall_detector.cause)
         self.ctx.update()
         req = self.req
         for op in self.operators:
@@ -445,4 +492,4 @@ class Runtime(Stateful):
         rec["fault"] = self.sm.fault
 
 
-__all__ = ["DWELL_NORM_S", "RunConfig", "Runtime"]
+__all__ = ["DWELL_NORM_S", "Lateness", "RunConfig", "Runtime"]

@@ -15,6 +15,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from bat_deploy.analysis.segment_tally import SegmentTally
 from bat_deploy.analysis.summary import RunFacts, build_summary, plot_timeline, write_summary
 from bat_deploy.config.bundle import Bundle
 from bat_deploy.config.tasks import Task
@@ -25,6 +26,10 @@ from bat_deploy.operators.request import OperatorSource
 from bat_deploy.runtime.loop import RunConfig, Runtime
 from bat_deploy.safety.state_machine import RUN
 from bat_deploy.switching.modes import DecisionMode
+
+TRACE_S = 600.0
+"""The in-memory trace keeps the latest this many seconds of ticks (the timeline plot); the summary's
+figures cover every tick of the run and the MCAP record keeps everything."""
 
 
 @dataclass
@@ -75,11 +80,17 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
     selected); the summary describes the task that ran."""
     cfg = replace(config or RunConfig(), max_s=opts.max_s if opts.max_s is not None else task.duration_s + 30.0)
     run_dir = new_run_dir(opts.run_root, opts.label)
-    trace = TraceSink(bundle.robot.num_joints, int(cfg.max_s / bundle.control_dt) + 10)
+    rt: Runtime | None = None
+    tally = SegmentTally(bundle.control_dt, lambda: rt.task if rt is not None else task)
+    # a bounded ring (the latest TRACE_S for the timeline); the summary's sums see every tick
+    trace = TraceSink(bundle.robot.num_joints, int(min(cfg.max_s, TRACE_S) / bundle.control_dt) + 10,
+                      on_block=tally.fold)
     sinks: list[RunSink] = [trace, *extra_sinks]
+    recorder = None
     if opts.record:
-        from bat_deploy.io.recording.mcap_recorder import McapRecorder
+        from bat_deploy.io.recording.mcap_recorder import McapRecorder, check_free_space
 
+        check_free_space(run_dir, cfg.max_s)
         recorder = McapRecorder(run_dir / "run.mcap", bundle.robot.num_joints)
         sinks.append(recorder)
         for op in operators:  # operator sources that take commands over the network record their acks
@@ -131,23 +142,35 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
         if progress_ctx is not None:
             progress_ctx.stop()
     wall = time.perf_counter() - wall0
-    rows = trace.data
+    trace.flush()
     task = rt.task  # an operator may have selected another one
-    sim_s = float(rows["t"][-1] - rows["t"][0]) if rows.size else 0.0
+    sim_s = (tally.t_last - tally.t_first) if tally.t_first is not None and tally.t_last is not None else 0.0
     facts = RunFacts(task=task, stop_reason=rt.stop_reason or ("interrupted" if interrupted else ""),
                      falls=rt.falls, switches=rt.switches, wall_s=wall, sim_s=sim_s, backend=backend.name,
-                     frames_done=_frames_done(rt, task))
-    summary = build_summary(rows, facts, bundle.control_dt, run_dir)
-    summary["overruns"] = rt.overruns
-    summary["recorded"] = opts.record
+                     frames_done=_frames_done(rt, task), completed=_completed(rt, task),
+                     damp_transitions=[(t, why) for t, _a, b, why in rt.sm.transitions if b == "DAMP"],
+                     realtime=bool(backend.realtime), overruns=rt.overruns, late=rt.lateness.as_dict())
+    summary = build_summary(tally, facts, bundle.control_dt, run_dir)
+    record = recorder.status() if recorder is not None else {"complete": False, "error": "not recorded (--no-record)"}
+    summary["recorded"] = bool(recorder is not None and record["complete"])
+    summary["record"] = record
+    if recorder is not None and not record["complete"]:
+        summary["failures"].append(f"record: incomplete: {record['error']}")
+        summary["success"] = False
     summary["bundle"] = bundle.name
     write_summary(summary, run_dir / "summary.json")
     if opts.summary_path is not None:
         write_summary(summary, Path(opts.summary_path))
-    plot_timeline(rows, task, run_dir / "timeline.png")
+    plot_timeline(trace.data, task, run_dir / "timeline.png", run_t0=tally.run_t0, truncated=trace.truncated)
     if interrupted:
         raise KeyboardInterrupt
     return summary
+
+
+def _completed(rt: Runtime, task: Task) -> list[bool]:
+    """Per segment: the task runner ran it to its end."""
+    tr = rt.task_runner
+    return [i < tr.index or (i == tr.index and tr.done) for i in range(len(task.segments))]
 
 
 def _frames_done(rt: Runtime, task: Task) -> list[bool]:

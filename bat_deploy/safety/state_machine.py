@@ -37,6 +37,8 @@ class SafetyConfig:
         joint_limit_margin_rad: How far outside its position limits a joint may be before DAMP (rad).
         max_stale_ticks: Consecutive ticks without fresh state before DAMP.
         max_overrun_streak: Consecutive missed deadlines before DAMP.
+        max_overrun_fraction: ... or this fraction of deadlines missed (a moving average over about
+            ``overrun_window_ticks``): a loop late every other tick never builds a streak.
         damp_kd: Damping gain in DAMP (Nm s/rad).
         joint_speed_factor: A joint faster than this multiple of its velocity limit ...
         joint_speed_ticks: ... for this many ticks in a row trips DAMP (violent shaking, a sensor fault).
@@ -49,6 +51,8 @@ class SafetyConfig:
     joint_limit_margin_rad: float = 0.3
     max_stale_ticks: int = 5
     max_overrun_streak: int = 10
+    max_overrun_fraction: float = 0.3
+    overrun_window_ticks: int = 50
     damp_kd: float = 8.0
     joint_speed_factor: float = 1.5
     joint_speed_ticks: int = 3
@@ -65,7 +69,7 @@ class StateMachine(Stateful):
     """
 
     STATE_FIELDS = ("mode", "fault", "reason", "transitions", "_ramp_from", "_scratch", "_ramp_k", "_stale",
-                    "_overrun_streak", "_below", "_above", "_abs_dq", "_fast", "_fast_streak")
+                    "_overrun_streak", "_overrun_rate", "_below", "_above", "_abs_dq", "_fast", "_fast_streak")
 
     joints: JointTable
     cfg: SafetyConfig = field(default_factory=SafetyConfig)
@@ -82,6 +86,7 @@ class StateMachine(Stateful):
         self._ramp_n = max(1, round(self.cfg.ramp_s / self.control_dt))
         self._stale = 0
         self._overrun_streak = 0
+        self._overrun_rate = 0.0
         self._cos_tilt = float(np.cos(self.cfg.max_tilt_rad))
         self._lo = self.joints.pos_lower - self.cfg.joint_limit_margin_rad
         self._hi = self.joints.pos_upper + self.cfg.joint_limit_margin_rad
@@ -168,10 +173,16 @@ class StateMachine(Stateful):
                       f"{self._fast_streak} ticks (limit {self.joints.vel_limit[bad]:.0f} rad/s)")
 
     def note_overrun(self, overrun: bool, t: float) -> None:
-        """Count consecutive missed deadlines; a persistent streak trips DAMP."""
+        """Count missed deadlines; a streak, or a missed fraction over the recent window, trips DAMP."""
         self._overrun_streak = self._overrun_streak + 1 if overrun else 0
-        if self._overrun_streak >= self.cfg.max_overrun_streak and self.mode in (RAMP, HOLD, RUN):
+        self._overrun_rate += ((1.0 if overrun else 0.0) - self._overrun_rate) / self.cfg.overrun_window_ticks
+        if self.mode not in (RAMP, HOLD, RUN):
+            return
+        if self._overrun_streak >= self.cfg.max_overrun_streak:
             self.trip("persistent_overruns", t, f"{self._overrun_streak} deadlines missed in a row")
+        elif self._overrun_rate >= self.cfg.max_overrun_fraction:
+            self.trip("persistent_overruns", t, f"{100 * self._overrun_rate:.0f}% of the last "
+                      f"~{self.cfg.overrun_window_ticks} deadlines missed")
 
     def command(self, state: RobotState, policy_target: np.ndarray, kp: np.ndarray, kd: np.ndarray,
                 cmd: RobotCommand, t: float) -> None:

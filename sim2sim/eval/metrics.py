@@ -2,10 +2,11 @@
 
 Per run (from a :class:`~sim2sim.eval.runner.RunOutput`):
 
-* success: no fall, the task finished, every dance segment tracked within ``dance_joint_err_max_rad``
-  (mean abs joint error, all joints) and every walk segment within ``walk_vel_err_max_mps +
-  walk_vel_err_rel * |v_cmd|`` (mean planar velocity error) and ``walk_yaw_err_max_rps`` (mean yaw-rate
-  error);
+* success: every segment passes the rules of :mod:`bat_deploy.analysis.success` (the ones
+  ``bat-deploy``'s summary applies): reached and completed, no fall, walks within ``walk_vel_err_max_mps +
+  walk_vel_err_rel * |v_cmd|`` (mean planar velocity error, heading frame, each tick) and
+  ``walk_yaw_err_max_rps``, dances played to their last frame within ``dance_joint_err_max_rad``; ``why``
+  names every broken rule;
 * reward: total and per-tick mean of the switching reward (:mod:`sim2sim.eval.rewards`);
 * switches: controller changes during RUN;
 * tracking error legs / arms / all (rad): mean abs joint error against the clip over dance ticks
@@ -25,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from bat_deploy.analysis.success import SegmentEvidence, SuccessCriteria, judge_segment, velocity_errors
 from sim2sim.eval.rewards import ARMS, LEGS
-from sim2sim.eval.suite import SuccessCriteria
 
 ALL = slice(0, 29)
 
@@ -64,9 +65,8 @@ def segment_tracking(arrays: dict[str, np.ndarray], n_segments: int) -> list[dic
         ref = arrays["q_ref"][m]
         has_ref = ~np.isnan(ref[:, 0])
         je = float(np.mean(np.abs(arrays["q"][m][has_ref] - ref[has_ref]))) if has_ref.any() else float("nan")
-        dv = arrays["cmd_vel"][m].astype(float) - arrays["vel"][m]
-        out.append({"ticks": int(m.sum()), "joint_err": je, "vel_err": float(np.mean(np.hypot(dv[:, 0], dv[:, 1]))),
-                    "yaw_err": float(np.mean(np.abs(dv[:, 2])))})
+        e = velocity_errors(arrays["vel"][m], arrays["cmd_vel"][m])
+        out.append({"ticks": int(m.sum()), "joint_err": je, "vel_err": e["vel_err"], "yaw_err": e["yaw_err"]})
     return out
 
 
@@ -75,29 +75,50 @@ def push_outcomes(push_t: list[float], fall_t: list[float], window_s: float) -> 
     return [not any(t <= f <= t + window_s for f in fall_t) for t in push_t]
 
 
+def segment_evidence(out: Any, segs: list[dict[str, float]]) -> list[SegmentEvidence]:
+    """What the run shows of each segment, for :func:`bat_deploy.analysis.success.judge_segment`: a fall is
+    charged to the segment it happened in; the last segment reached is not completed when the task did not
+    finish; stand drift is not measured here (pushes are judged by survival)."""
+    n = len(out.seg_kinds)
+    reached = [s["ticks"] > 0 for s in segs]
+
+    def segment_of(f: dict[str, Any]) -> int:
+        if "segment" in f:
+            return int(f["segment"])
+        started = [i for i in range(n) if reached[i] and out.seg_start_s[i] <= f["t_s"]]
+        return started[-1] if started else -1
+
+    fall_seg = [segment_of(f) for f in out.falls]
+    for i in fall_seg:  # the fall's own tick is not in the (pre-fall) tracking figures: it was reached
+        if 0 <= i < n:
+            reached[i] = True
+    last = max((i for i in range(n) if reached[i]), default=-1)
+    dt = float(np.median(np.diff(out.arrays["t"]))) if len(out.arrays["t"]) > 1 else 0.02
+    out_ev = []
+    for i, (kind, s) in enumerate(zip(out.seg_kinds, segs, strict=True)):
+        end = out.seg_end_s[i]
+        done = reached[i] and end is not None and end == end and not (i == last and not out.completed)
+        vx, vy, wz = out.seg_vel[i]
+        fall = next(((f["t_s"], f["cause"]) for f, j in zip(out.falls, fall_seg, strict=True) if j == i), None)
+        planned = out.seg_duration_s[i] if i < len(out.seg_duration_s) else float("nan")
+        ev = SegmentEvidence(kind=kind, duration_s=planned,
+                             ran_s=max(s["ticks"], 1 if reached[i] else 0) * dt, completed=done, fall=fall,
+                             stopped_by="" if done else out.stop_reason, cmd_speed_mps=float(np.hypot(vx, vy)),
+                             cmd_yaw_rps=wz, vel_err_mps=s["vel_err"], yaw_err_rps=s["yaw_err"],
+                             joint_err_rad=s["joint_err"], frames_done=done if kind == "dance" else None,
+                             pushed=any(p.get("segment") == i for p in out.pushes))
+        out_ev.append(ev)
+    return out_ev
+
+
 def run_metrics(out: Any, crit: SuccessCriteria) -> dict[str, Any]:
     """The per-run metrics (see the module docstring) of a RunOutput as a JSON-ready dict."""
     a = out.arrays
     dance = (a["kind"] == 2) & ~a["fallen"]
     segs = segment_tracking(a, len(out.seg_kinds))
-    reasons = []
-    if out.falls:
-        f = out.falls[0]
-        reasons.append(f"fell at {f['t_s']:.1f} s ({f['kind']}, {f['active']})")
-    elif not out.completed:
-        reasons.append("task not finished")
-    for i, (kind, s) in enumerate(zip(out.seg_kinds, segs, strict=True)):
-        if out.falls or not out.completed:
-            break
-        if kind == "dance" and not s["joint_err"] <= crit.dance_joint_err_max_rad:
-            reasons.append(f"segment {i} dance error {s['joint_err']:.2f} rad")
-        if kind == "walk":
-            vx, vy, _ = out.seg_vel[i]
-            allowed = crit.walk_vel_err_max_mps + crit.walk_vel_err_rel * float(np.hypot(vx, vy))
-            if not s["vel_err"] <= allowed:
-                reasons.append(f"segment {i} walk velocity error {s['vel_err']:.2f} m/s > {allowed:.2f}")
-        if kind == "walk" and not s["yaw_err"] <= crit.walk_yaw_err_max_rps:
-            reasons.append(f"segment {i} walk yaw-rate error {s['yaw_err']:.2f} rad/s")
+    reasons = [f"segment {i} ({kind}) {f['rule']}: {f['detail']}"
+               for i, (kind, ev) in enumerate(zip(out.seg_kinds, segment_evidence(out, segs), strict=True))
+               for f in judge_segment(ev, crit).failures]
     fall_t = [f["t_s"] for f in out.falls]
     survived = push_outcomes([p["t_s"] for p in out.pushes], fall_t, crit.push_survival_s)
     r = a["reward"].astype(float)

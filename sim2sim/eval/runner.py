@@ -126,6 +126,7 @@ class RunOutput:
     sim_s: float
     oracle_evaluations: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    seg_duration_s: list[float] = field(default_factory=list)
 
 
 @lru_cache(maxsize=2)
@@ -189,9 +190,11 @@ def run_sequence(seq: Sequence, mode_name: str, *, clock: str = "time", bundle_p
                       "segment": int(arrays["segment"][k]) if trace.n else -1,
                       "kind": seq.task.segments[int(arrays["segment"][k])].kind if trace.n else "",
                       "active": ("pi_d", "pi_c")[int(arrays["active"][k])] if trace.n else ""})
-    if not rt.falls and reward.fallen and trace.n:  # DAMP for another reason (tilt, joint limit)
-        k = int(np.argmax(arrays["fallen"]))
-        falls.append({"t_s": round(float(arrays["t"][k]), 3), "cause": rt.sm.reason or "DAMP",
+    k = int(np.argmax(arrays["fallen"])) if trace.n else 0
+    if reward.fallen and trace.n and (not falls or float(arrays["t"][k]) < falls[0]["t_s"] - 1e-3):
+        # DAMP for another reason (tilt, joint limit) before any fall the runtime saw: the fall starts there
+        falls[:1] = []
+        falls.insert(0, {"t_s": round(float(arrays["t"][k]), 3), "cause": rt.sm.reason or "DAMP",
                       "segment": int(arrays["segment"][k]), "kind": seq.task.segments[int(arrays["segment"][k])].kind,
                       "active": ("pi_d", "pi_c")[int(arrays["active"][k])]})
     fired = [{"t_s": round(f.t_s, 3), "segment": f.push.segment, "force_n": list(f.push.force_n),
@@ -202,7 +205,8 @@ def run_sequence(seq: Sequence, mode_name: str, *, clock: str = "time", bundle_p
                      fired, list(tr.seg_start_s), list(tr.seg_end_s), [s.kind for s in seq.task.segments],
                      [s.vel for s in seq.task.segments],
                      bool(tr.done), rt.stop_reason, float(arrays["t"][-1]) if trace.n else 0.0,
-                     oracle.evaluations if oracle is not None else 0)
+                     oracle.evaluations if oracle is not None else 0,
+                     seg_duration_s=[s.duration_s for s in seq.task.segments])
 
 
 __all__ = ["BandReleasingOperator", "RunOutput", "Trace", "default_assets", "run_sequence"]

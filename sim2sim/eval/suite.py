@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from bat_deploy.analysis.success import SuccessCriteria
 from bat_deploy.config.tasks import MAX_SEGMENTS, SEGMENT, TASK_SCHEMA, Task, parse_task
 from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.schema import Field, Schema
@@ -82,25 +83,6 @@ class Terrain:
     boxes: int = 0
     height_m: float = 0.02
     seed: int = 0
-
-
-@dataclass(frozen=True)
-class SuccessCriteria:
-    """When a run counts as a success (besides: no fall, every segment reached and finished).
-
-    Attributes:
-        dance_joint_err_max_rad: Largest mean abs joint error (all joints) of any dance segment (rad).
-        walk_vel_err_max_mps: Allowed mean planar velocity error of a walk segment at zero command (m/s).
-        walk_vel_err_rel: ... plus this fraction of the commanded planar speed (pi_D reaches ~80% of it).
-        walk_yaw_err_max_rps: Largest mean yaw-rate error of any walk segment (rad/s).
-        push_survival_s: A push is survived when no fall follows within this time (s).
-    """
-
-    dance_joint_err_max_rad: float = 0.2
-    walk_vel_err_max_mps: float = 0.1
-    walk_vel_err_rel: float = 0.5
-    walk_yaw_err_max_rps: float = 0.3
-    push_survival_s: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -160,7 +142,9 @@ SUCCESS = Schema("success criteria", {k: _num(0.0, 100.0, doc, getattr(SuccessCr
     ("walk_vel_err_max_mps", "Allowed mean planar velocity error of a walk at zero command (m/s)."),
     ("walk_vel_err_rel", "... plus this fraction of the commanded planar speed."),
     ("walk_yaw_err_max_rps", "Largest mean yaw-rate error of a walk segment (rad/s)."),
-    ("push_survival_s", "A push is survived when no fall follows within this time (s)."))})
+    ("push_survival_s", "A push is survived when no fall follows within this time (s)."),
+    ("stand_max_drift_m", "Largest pelvis drift of an unpushed stand segment after its settle (m)."),
+    ("frozen_max_s", "A state frozen this long fails the segment (s)."))})
 SEQUENCE = Schema("suite sequence", {
     "name": Field("string", "Unique sequence name; also a file name (letters, digits, '.', '_', '-')."),
     "segments": Field("array", "Task segments (the bat-deploy/task@1 segment schema).", required=True, min_items=1,

@@ -6,11 +6,19 @@ Timing contract: ``on_tick`` copies the record into a ring (``bat_deploy.io.ring
 flushes it to the OS, so a SIGKILL loses at most ~``flush_period_s + period_s`` of data (the file then has
 no summary/footer; ``bat_deploy.io.recording.reader`` reads it anyway). ``fsync_period_s`` also forces the
 data to disk (power loss). ``close`` (normal exit, Ctrl-C) writes the summary and footer.
+
+A write that fails (a full disk: ``OSError`` ENOSPC, a quota, a removed drive) stops the recorder, never the
+run: :meth:`McapRecorder.status` then says the record is incomplete and why, and the run's summary and exit
+status say so. :func:`check_free_space` refuses to start a run whose folder lacks room for it. A record cut
+short (full disk, SIGKILL, power loss) has no footer: ``bat-deploy report`` still reads it, and
+``bat-deploy report --recover RUN`` writes a complete copy that any MCAP reader opens.
 """
 
 from __future__ import annotations
 
+import errno
 import os
+import shutil
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -36,6 +44,34 @@ from bat_deploy.io.telemetry.codec import dtype_to_json, to_json
 
 ENCODE_SLICE = 2
 """Records encoded per channel between GIL yields."""
+RECORD_BYTES_PER_S = 120_000
+"""Record growth at 50 Hz with the G1's 29 joints (bytes/s; ~70 kB/s measured with zstd, plus margin)."""
+UNLIMITED_RUN_S = 3600.0
+"""Room a run without a time limit must find at start (s of record)."""
+MIN_FREE_BYTES = 64 * 1024 * 1024
+"""Free space always kept on top (bytes)."""
+
+
+def check_free_space(folder: str | Path, run_s: float | None) -> int:
+    """Refuse (ConfigError naming the folder) to record a run of ``run_s`` s (None: no limit, counted as
+    :data:`UNLIMITED_RUN_S`) into ``folder`` when its file system has less free space than the record needs
+    plus :data:`MIN_FREE_BYTES`. Returns the free bytes."""
+    need = int(RECORD_BYTES_PER_S * (UNLIMITED_RUN_S if run_s is None else run_s)) + MIN_FREE_BYTES
+    free = shutil.disk_usage(folder).free
+    if free < need:
+        raise ConfigError(Path(folder), "", f"has {free / 1e6:.0f} MB free; expected at least {need / 1e6:.0f} MB "
+                          "for the run's record (free some space, record elsewhere with --runs DIR, or --no-record)")
+    return free
+
+
+def describe_write_error(e: BaseException) -> str:
+    """One line for a failed record write, e.g. ``disk full (ENOSPC: No space left on device)``."""
+    if isinstance(e, OSError) and e.errno is not None:
+        code = errno.errorcode.get(e.errno, str(e.errno))
+        what = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded", errno.EFBIG: "file too large",
+                errno.EIO: "I/O error"}.get(e.errno, "write failed")
+        return f"{what} ({code}: {e.strerror})"
+    return f"{type(e).__name__}: {e}"
 
 
 def default_run_path(root: str | Path = "runs", label: str = "run") -> Path:
@@ -88,6 +124,25 @@ class McapRecorder(RingSink):
         self._wall_at_start_ns = time.time_ns()
         self._offset_ns: int | None = None
         self.messages_written = 0
+        self._t_first: float | None = None
+        self._t_last: float | None = None
+        self._closed_cleanly = False
+
+    def status(self) -> dict[str, Any]:
+        """The record's state: ``path``, ``complete`` (every tick written and the footer closed), ``error``
+        (why not, with the recorded span), ``ticks_dropped``, ``bytes``. After :meth:`close`."""
+        size = self.path.stat().st_size if self.path.exists() else 0
+        out: dict[str, Any] = {"path": str(self.path), "complete": self._closed_cleanly and self.error is None,
+                               "error": "", "ticks_dropped": self.ticks_dropped, "bytes": size}
+        if self.error is not None:
+            span = (f"{self._t_last - self._t_first:.1f} s" if self._t_first is not None and self._t_last is not None
+                    else "no ticks")
+            out["error"] = (f"{describe_write_error(self.error)}: the record stops after {span} "
+                            f"({size / 1e6:.1f} MB); read it with `bat-deploy report {self.path.parent}`, "
+                            f"repair it with `bat-deploy report --recover {self.path.parent}`")
+        elif not self._closed_cleanly:
+            out["error"] = "the recorder was not closed"
+        return out
 
     def on_start(self, meta: dict[str, Any]) -> None:
         """Stamp the wall clock (anchors log times: ``wall_at_start + t - t_first``), then start draining."""
@@ -109,6 +164,8 @@ class McapRecorder(RingSink):
         """Encode in slices of ``ENCODE_SLICE`` records per channel, yielding the GIL after each (~100 us
         of pure Python), so a lockstep sim loop or a waking real-time loop never waits long for it."""
         w = self._writer
+        if self._t_first is None:
+            self._t_first = float(batch["t"][0])
         for start in range(0, len(batch), ENCODE_SLICE):
             part = batch[start:start + ENCODE_SLICE]
             log_ns = [self._log_ns(t) for t in part["t"].tolist()]
@@ -118,6 +175,7 @@ class McapRecorder(RingSink):
                     w.add_message(ch_id, log_time=ns, data=msg, publish_time=ns, sequence=seq & 0xFFFFFFFF)
                 yield_gil()
         self.messages_written += len(batch) * len(TICK_CHANNELS)
+        self._t_last = float(batch["t"][-1])
 
     def handle_event(self, event: dict[str, Any]) -> None:
         t = event.get("t")
@@ -140,5 +198,12 @@ class McapRecorder(RingSink):
         try:
             if self.error is None:
                 self._writer.finish()
+                self._closed_cleanly = True
+        except OSError as e:  # the disk filled up while the footer was written
+            self.error = e
         finally:
-            self._file.close()
+            try:
+                self._file.close()
+            except OSError as e:  # buffered bytes that no longer fit
+                self.error = self.error or e
+                self._closed_cleanly = False
