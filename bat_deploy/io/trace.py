@@ -5,8 +5,8 @@ ring holds ``max_ticks`` records; before it overwrites records nobody has seen, 
 ``block`` of them to ``on_block`` (the summary's running per-segment sums,
 ``bat_deploy.analysis.segment_tally``), so memory stays bounded however long the run (the robot may run
 with no time limit) while the summary still covers every tick. That hand-over costs one vectorised pass
-over ``block`` records every ``block`` ticks (~1 ms per 250 records on the dev VM); a run shorter than
-the ring never pays it in the loop. :meth:`flush` hands over the rest at the end.
+over ``block`` records every ``block`` ticks (~2.5 ms per 250 records on the dev VM, i.e. every 5 s);
+a run shorter than the ring never pays it in the loop. :meth:`flush` hands over the rest at the end.
 """
 
 from __future__ import annotations

@@ -472,7 +472,8 @@ class Runtime(Stateful):
         rec["robot_tick"] = st.tick
         rec["mode"] = self.sm.mode
         rec["active"] = self.switcher.active
-        rec["segment"] = self.task_runner.index if self.sm.mode == Mode.RUN else -1
+        rec["segment"] = (self.task_runner.index if self.sm.mode == Mode.RUN and not self.task_runner.done
+                          else -1)  # -1: outside RUN, or standing on after the task
         rec["q"] = st.q
         rec["dq"] = st.dq
         rec["q_target"] = self.command.q_target

@@ -154,3 +154,34 @@ def test_eval_and_summary_share_one_success_module() -> None:
 
     assert suite.SuccessCriteria is SuccessCriteria
     assert metrics.judge_segment.__module__ == "bat_deploy.analysis.success"
+
+
+def test_the_end_table_shows_overruns_and_lateness(capsys) -> None:
+    from bat_deploy.apps.cli import _print_summary
+
+    task = _task([{"kind": "stand", "duration_s": 2}])
+    s = _summary(task, _rows(task))
+    s["realtime"].update(paced=True, overruns=37, overrun_pct=18.5, late_wakes=12,
+                         lateness_ms={"mean": 0.8, "max": 41.0})
+    _print_summary(s)
+    out = capsys.readouterr().out
+    assert "overruns: 37 (18.5% of ticks)" in out and "lateness mean/max: 0.8/41.0 ms" in out
+
+
+def test_report_counts_time_from_run(tmp_path) -> None:
+    from bat_deploy.analysis.report import report
+    from bat_deploy.apps.synthetic import SyntheticRun
+    from bat_deploy.core.tick_record import new_tick_record
+    from bat_deploy.io.recording.mcap_recorder import McapRecorder
+
+    rec_sink = McapRecorder(tmp_path / "run.mcap", 29, capacity=600)
+    rec_sink.on_start({"task": "t", "control_dt": 0.02})
+    producer, rec = SyntheticRun(seed=1, fault_at_s=6.0), new_tick_record(29)
+    for i in range(400):
+        for e in producer.fill(rec, i, i * 0.02):
+            rec_sink.on_event(e)
+        rec_sink.on_tick(rec)
+    rec_sink.close()
+    summary = report(tmp_path / "run.mcap", plots=False)
+    assert summary["time_base"] == "s since RUN"  # RUN begins 1.8 s into the synthetic run, its fault at 6 s
+    assert summary["faults"] and summary["faults"][0]["t"] == pytest.approx(6.0 - 1.8, abs=0.03)

@@ -45,7 +45,7 @@ from bat_deploy.io.telemetry.codec import dtype_to_json, to_json
 ENCODE_SLICE = 2
 """Records encoded per channel between GIL yields."""
 RECORD_BYTES_PER_S = 120_000
-"""Record growth at 50 Hz with the G1's 29 joints (bytes/s; ~70 kB/s measured with zstd, plus margin)."""
+"""Record growth at 50 Hz with the G1's 29 joints (bytes/s; 42 kB/s measured with zstd on a walk, x3 margin)."""
 UNLIMITED_RUN_S = 3600.0
 """Room a run without a time limit must find at start (s of record)."""
 MIN_FREE_BYTES = 64 * 1024 * 1024
