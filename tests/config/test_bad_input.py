@@ -24,6 +24,7 @@ def write_bundle(tmp_path: Path, edit) -> Path:
         from bat_deploy.config.bundle_files import sha256_of
 
         m["controllers"][slot]["onnx"]["sha256"] = sha256_of(tmp_path / f"{slot}.onnx")
+    m["switcher"] = None  # the controllers only (the default switcher's files stay in the package)
     edit(m, tmp_path)
     (tmp_path / "bundle.yaml").write_text(yaml.safe_dump(m))
     return tmp_path

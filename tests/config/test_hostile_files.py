@@ -55,6 +55,7 @@ def _bundle(tmp_path: Path) -> tuple[Path, dict]:
         src = resolve_file(m["controllers"][slot]["onnx"]["path"], DEFAULT_MANIFEST.parent, DEFAULT_MANIFEST, "")
         shutil.copy(src, b / f"{slot}.onnx")
         m["controllers"][slot]["onnx"] = {"path": f"{slot}.onnx", "sha256": sha256_of(b / f"{slot}.onnx")}
+    m["switcher"] = None
     return b, m
 
 

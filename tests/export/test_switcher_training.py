@@ -77,11 +77,11 @@ def test_offline_switcher_inputs_equal_what_the_runtime_builds_online(monkeypatc
                         for n in ("bat_pi_sw", "paper_op_vqvae")]
             step = self.switcher.step
 
-            def observe_then_step(desired: int) -> int | None:
+            def observe_then_step(desired: int, task_done: bool = False) -> int | None:
                 for b in builders:
                     b.reset() if not online else b.build()
                 online.append((builders[0].out.copy(), builders[1].out.copy()))
-                return step(desired)
+                return step(desired, task_done)
 
             self.switcher.step = observe_then_step
 

@@ -13,6 +13,7 @@ from bat_deploy.operators.scripted import ScriptedOperator
 from bat_deploy.policy.parallel import InferenceWorker
 from bat_deploy.runtime.loop import RunConfig, Runtime
 from bat_deploy.safety.state_machine import DAMP, FAULT_CODE, RUN
+from bat_deploy.switching.modes import make_mode
 from sim2sim.mujoco_backend import MujocoBackend
 from sim2sim.physics import ElasticBand
 
@@ -29,7 +30,8 @@ def _run(bundle, parallel: bool, before_run=None) -> tuple[Runtime, np.ndarray]:
     task = parse_task({"name": "t", "segments": SEGMENTS}, "<test>", bundle.control_dt, 6574)
     be = MujocoBackend(elastic_band=ElasticBand())
     trace = TraceSink(29, int((task.duration_s + 20) / bundle.control_dt))
-    rt = Runtime(be, bundle, task, operators=[ScriptedOperator(on_run=be.release_elastic_band)], sinks=[trace],
+    rt = Runtime(be, bundle, task, mode=make_mode("schedule"),
+                 operators=[ScriptedOperator(on_run=be.release_elastic_band)], sinks=[trace],
                  config=RunConfig(max_s=task.duration_s + 10, parallel_inference=parallel))
     if before_run is not None:
         before_run(rt)
