@@ -7,6 +7,7 @@
     bat-deploy report RUN
     bat-deploy bench [--json PATH]
     bat-deploy send COMMAND [VALUE ...]   (one operator command over zenoh, e.g. estop, start, cmd_vel 0.3 0 0)
+    bat-deploy policies fetch|status      (the default policy pair in the per-user cache)
 
 Bad input (bundle, task, MJCF) is reported as one paragraph naming the file, field and expected value,
 with exit code 2 and nothing moved.
@@ -22,12 +23,13 @@ from typing import Any
 
 from bat_deploy.core.errors import BatDeployError
 
-SUBCOMMANDS = ("check", "report", "bench", "send")
+SUBCOMMANDS = ("check", "report", "bench", "send", "policies")
 
 
 def _run_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="bat-deploy", description=__doc__.split("\n\n")[0].replace("``", ""),
-                                epilog="Sub-commands: check, report, bench, send (bat-deploy SUBCOMMAND --help).")
+                                epilog="Sub-commands: check, report, bench, send, policies (bat-deploy SUBCOMMAND "
+                                       "--help).")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--sim", choices=["mujoco"], help="run against the in-process MuJoCo simulator")
     where.add_argument("--robot", choices=["g1"], help="run on a Unitree G1 over DDS")
@@ -193,6 +195,10 @@ def _subcommand(name: str, argv: list[str]) -> int:
         from bat_deploy.apps.send import main_send
 
         return main_send(argv)
+    if name == "policies":
+        from bat_deploy.apps.policies import main_policies
+
+        return main_policies(argv)
     p = argparse.ArgumentParser(prog="bat-deploy check", description="Validate a bundle without moving anything.")
     p.add_argument("bundle", nargs="?", type=Path, help="bundle folder (default: the holosoma pair)")
     p.add_argument("--robot", choices=["g1"], help="also require everything to be available on the real robot")

@@ -35,8 +35,9 @@ Switcher section (optional; written by ``bat-export switcher``)::
         calibration: {path: fusion_calibration.json, sha256: <hex>}   # see bat_deploy.switching.fusion
 
 Other files a bundle lists (e.g. ``reports: [{path: parity_pi_d.json, sha256: <hex>}]``) are checked by
-``bat-deploy check``. A missing ``sha256`` is allowed only for ``package:`` files (their integrity is the
-package manager's); files inside a bundle folder must carry one.
+``bat-deploy check``. Every file carries a ``sha256`` that is checked; a ``package:`` file pinned by
+:mod:`bat_deploy.config.policy_cache` (the default pair) may leave it to the pin. ``package:`` files resolve
+inside the installed package or that module's per-user cache (fetched on first use).
 
 Loading is composed of small steps (:func:`read_manifest`, :func:`parse_header`, :func:`load_controller`,
 :func:`load_switcher`, and the per-item checks they call) so ``bat-deploy check`` can run every step on its
@@ -45,8 +46,6 @@ own and list every problem instead of stopping at the first.
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +54,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from bat_deploy.config.contract import read_contract, verify_contract
+from bat_deploy.config.policy_cache import PACKAGE_PREFIX, pinned_sha256, resolve_package_file
+from bat_deploy.config.policy_cache import sha256_file as sha256_of
 from bat_deploy.core.enums import SLOTS
 from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.joints import JointTable
@@ -151,24 +152,10 @@ class Bundle:
     switcher: SwitcherEntry | None = None
 
 
-def sha256_of(path: Path) -> str:
-    """Hex SHA-256 of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def resolve_file(ref: str, base: Path, src: Path, field: str) -> Path:
     """Resolve a manifest file reference: relative to the bundle folder or ``package:<pkg>/<path>``."""
-    if ref.startswith("package:"):
-        pkg, _, rel = ref.removeprefix("package:").partition("/")
-        spec = importlib.util.find_spec(pkg) if pkg.isidentifier() else None
-        if spec is None or not spec.submodule_search_locations:
-            raise ConfigError(src, field, f"refers to package {pkg!r}, which is not installed; install it "
-                                          f"(for the default pair: pip install 'bat-deploy[policies]')")
-        path = Path(next(iter(spec.submodule_search_locations))) / rel
+    if ref.startswith(PACKAGE_PREFIX):  # installed package or the policy cache (bat_deploy.config.policy_cache)
+        path = resolve_package_file(ref, src, field)
     else:
         if "\0" in ref:
             raise ConfigError(src, field, f"is {ref!r}; expected a file name")
@@ -183,14 +170,14 @@ def checked_file(ref: Any, base: Path, src: Path, where: str) -> Path:
     if not isinstance(ref, dict) or not isinstance(ref.get("path"), str):
         raise ConfigError(src, where, f"is {ref!r}; expected {{path: <file>, sha256: <hex>}}")
     path = resolve_file(ref["path"], base, src, f"{where}.path")
-    digest = ref.get("sha256")
-    if digest is None and not ref["path"].startswith("package:"):
-        raise ConfigError(src, f"{where}.sha256", "is missing; bundle files must carry their SHA-256")
-    if digest is not None:
-        actual = sha256_of(path)
-        if str(digest).lower() != actual:
-            raise ConfigError(src, f"{where}.sha256", f"is {digest}; the file {path.name} hashes to {actual} "
-                                                      "(file changed or wrong file)")
+    digest = ref.get("sha256") or pinned_sha256(ref["path"])
+    if digest is None:
+        raise ConfigError(src, f"{where}.sha256", "is missing; bundle files (package: files too, unless "
+                                                  "bat-deploy pins them) must carry their SHA-256")
+    actual = sha256_of(path)
+    if str(digest).lower() != actual:
+        raise ConfigError(src, f"{where}.sha256", f"is {digest}; the file {path.name} hashes to {actual} "
+                                                  "(file changed or wrong file)")
     return path
 
 

@@ -329,12 +329,8 @@ def check_bundle(bundle: str | None, robot: str | None = None, runs: int = 200, 
     if not isinstance(m, dict):
         return str(manifest_path), report
     for where, ref in _file_refs(m):
-        if ref["path"].startswith("package:") and ref.get("sha256") is None:
-            report.step(where, "file & hash", lambda r=ref, w=where: resolve_file(r["path"], base, src, f"{w}.path"),
-                        "package file (integrity: the package manager)")
-        else:
-            report.step(where, "file & hash", lambda r=ref, w=where: checked_file(r, base, src, w),
-                        lambda p: f"{p.name} sha256 ok")
+        report.step(where, "file & hash", lambda r=ref, w=where: checked_file(r, base, src, w),
+                    lambda p: f"{p.name} sha256 ok")
     rng = np.random.default_rng(seed)
     ctrls = report.step("manifest", "controllers", lambda: controller_section(m, src), "pi_d and pi_c present")
     ctrls = ctrls if ctrls is not None else (m.get("controllers") if isinstance(m.get("controllers"), dict) else {})

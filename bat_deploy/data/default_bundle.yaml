@@ -1,19 +1,24 @@
 schema: bat-deploy/bundle@1
-# The default controller pair: real public G1 policies from the PyPI package holosoma-inference,
-# loaded from its installed files (never copied into this repo). `bat-export default-bundle --out DIR`
-# writes a self-contained copy of this bundle (ONNX files included) to take to the robot PC.
+# The default controller pair: real public G1 policies from the PyPI package holosoma-inference 0.1.3,
+# loaded from an installed holosoma-inference or from the per-user policy cache that
+# `bat-deploy policies fetch` (or the first run) fills from the wheel, without its dependencies; never
+# copied into this repo. Each file is checked against its SHA-256 below.
+# `bat-export default-bundle --out DIR` writes a self-contained copy of this bundle (ONNX files included)
+# to take to the robot PC.
 name: holosoma-default
 robot: g1_29dof
 control_dt: 0.02
 controllers:
   pi_d:
     role: stable
-    onnx: {path: "package:holosoma_inference/models/loco/g1_29dof/fastsac_g1_29dof.onnx"}
+    onnx: {path: "package:holosoma_inference/models/loco/g1_29dof/fastsac_g1_29dof.onnx",
+           sha256: 8346fd90778439395922a8c7256f24125ae84b8dea949128bac9e23c02bc7717}
     spec: holosoma_loco
     gains: from_metadata
   pi_c:
     role: agile
-    onnx: {path: "package:holosoma_inference/models/wbt/ppo_g1_29dof_dancing.onnx"}
+    onnx: {path: "package:holosoma_inference/models/wbt/ppo_g1_29dof_dancing.onnx",
+           sha256: 50c0d577bd950e7a1df74be8fb5e2cef597f8090b1b219b300bbd2711eb23e5f}
     spec: holosoma_wbt_dance
     gains: from_metadata
     clip_frames: 6574

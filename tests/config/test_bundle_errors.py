@@ -24,8 +24,6 @@ from bat_deploy.policy.onnx_runner import OnnxPolicy
 from export.import_onnx import default_bundle
 from robot_configs import G1_29DOF
 
-pytest.importorskip("holosoma_inference")
-
 
 @pytest.fixture(scope="module")
 def pristine(tmp_path_factory) -> Path:

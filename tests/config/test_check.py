@@ -20,8 +20,6 @@ from bat_deploy.config.check import check_bundle
 from export.import_onnx import default_bundle
 from robot_configs import G1_29DOF
 
-pytest.importorskip("holosoma_inference")
-
 
 def run_check(bundle, robot=None, runs=50) -> tuple[int, str]:
     buf = io.StringIO()

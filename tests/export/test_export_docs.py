@@ -12,7 +12,6 @@ import pytest
 
 pytest.importorskip("torch")
 pytest.importorskip("onnx")
-pytest.importorskip("holosoma_inference")
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "export.md"
 

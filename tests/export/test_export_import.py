@@ -15,8 +15,6 @@ from bat_deploy.config.bundle import DEFAULT_MANIFEST, MANIFEST_NAME, load_bundl
 from export.cli import main as bat_export
 from robot_configs import G1_29DOF
 
-pytest.importorskip("holosoma_inference")
-
 
 def upstream(slot: str) -> Path:
     m = yaml.safe_load(DEFAULT_MANIFEST.read_text())
