@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# The test suite (the README's test command): set-up if needed, lint, then pytest.
+# The test suite (the README's test command): set-up if needed (everything: CPU torch, export and test
+# tools, Unitree's C++ SDK peer), lint, then pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+bash scripts/setup.sh --all
 . .venv/bin/activate
 ruff check .
 set +e
