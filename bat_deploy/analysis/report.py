@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from datetime import UTC, datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -45,8 +45,8 @@ def summarize(run: RunData) -> dict[str, Any]:
     t = ticks["t"]
     tick_no = ticks["tick"]
     out["duration_s"] = float(t[-1] - t[0] + dt)
-    out["start_utc"] = datetime.fromtimestamp(run.log_time_ns[0] * 1e-9, UTC).isoformat(timespec="seconds")
-    out["last_record_utc"] = datetime.fromtimestamp(run.log_time_ns[-1] * 1e-9, UTC).isoformat(
+    out["start_utc"] = datetime.fromtimestamp(run.log_time_ns[0] * 1e-9, timezone.utc).isoformat(timespec="seconds")
+    out["last_record_utc"] = datetime.fromtimestamp(run.log_time_ns[-1] * 1e-9, timezone.utc).isoformat(
         timespec="milliseconds")
     out["missing_ticks"] = int(tick_no[-1] - tick_no[0] + 1 - n)
     out["mode_s"] = {m: float((ticks["mode"] == i).sum() * dt) for i, m in enumerate(MODES)}

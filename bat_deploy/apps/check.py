@@ -1,5 +1,5 @@
-"""``bat-deploy check [BUNDLE] [--robot g1] [--interface IF]``: the bundle report as a table, and with an
-interface the pre-flight check of the G1 link. Nothing is published; exit 0 when clean, 1 otherwise."""
+"""``bat-deploy check [BUNDLE] [--robot g1] [--interface IF [--lowstate-crc off]]``: the bundle report as a
+table, and with an interface the pre-flight check of the G1 link. Nothing is published; exit 0 when clean, 1 otherwise."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from robot_configs import get_robot
 
 def check_main(bundle: str | None, robot: str | None, *, console: Any = None, runs: int = 200,
                interface: str | None = None, domain: int | None = None, link_s: float = 2.0,
-               port_base: int | None = None) -> int:
+               port_base: int | None = None, lowstate_crc: bool = True) -> int:
     """``bat-deploy check``: print the report as a table; 0 when clean, 1 when any check failed. With
     ``interface``, also the pre-flight check of the G1 link on that NIC (``bat_deploy.backends.dds.link_check``;
     nothing is published)."""
@@ -28,7 +28,8 @@ def check_main(bundle: str | None, robot: str | None, *, console: Any = None, ru
 
         dom = domain if domain is not None else (1 if interface == "lo" else 0)
         with console.status(f"listening to the G1 on {interface}, domain {dom} ..."):
-            check_link(interface, dom, get_robot(robot or "g1"), report.add, seconds=link_s, port_base=port_base)
+            check_link(interface, dom, get_robot(robot or "g1"), report.add, seconds=link_s, port_base=port_base,
+                       lowstate_crc=lowstate_crc)
     style = {OK: "green", WARN: "yellow", FAIL: "bold red"}
     t = Table(title=f"bat-deploy check {label}" + (f" --robot {robot}" if robot else ""), show_lines=False)
     for col in ("subject", "check", "result", "detail"):

@@ -2,6 +2,7 @@
 
     bat-deploy --sim mujoco [--task FILE] [--bundle DIR] [--summary PATH] [--viewer] [--realtime]
     bat-deploy --robot g1 --interface IF [--domain N] [--bundle DIR] [--task FILE]
+    ... [--lowstate-crc off] [--lowcmd-hz 500]   (Unitree's simulators: docs/unitree-tools.md)
     ... [--telemetry] [--commands] [--zenoh-config FILE]   (operator link over zenoh; see bat-monitor)
     bat-deploy check [BUNDLE] [--robot g1] [--interface IF [--domain N]]
     bat-deploy report RUN
@@ -21,6 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from bat_deploy.apps.pairing import add_lowstate_crc_option, add_pairing_options, refuse_outside_robot
 from bat_deploy.core.errors import BatDeployError
 
 SUBCOMMANDS = ("check", "report", "bench", "send", "policies")
@@ -57,6 +59,7 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain", type=int, default=None, help="robot: DDS domain (default 0; 1 on lo)")
     p.add_argument("--release-sport-mode", action="store_true",
                    help="robot: release Unitree's built-in controller via motion_switcher before starting")
+    add_pairing_options(p)  # --lowstate-crc, --lowcmd-hz: for Unitree's simulators (docs/unitree-tools.md)
     p.add_argument("--telemetry", action="store_true",
                    help="zenoh operator link: telemetry, status, and the e-stop command (127.0.0.1 only unless "
                         "--zenoh-config)")
@@ -124,6 +127,7 @@ def run_main(args: argparse.Namespace) -> int:
     from bat_deploy.runtime.session import SessionOptions, run_session
     from bat_deploy.switching.modes import make_mode
 
+    refuse_outside_robot(args)
     bundle = load_bundle(args.bundle)
     clip = bundle.controllers["pi_c"].clip_frames
     # On the robot nothing walks or dances by itself unless a task says so: the default there is to stand
@@ -205,6 +209,7 @@ def _subcommand(name: str, argv: list[str]) -> int:
     p.add_argument("--interface", help="also check the G1 link on this NIC (lowstate rate, CRC, mode_machine, "
                                        "joints, IMU, remote; nothing is published); lo for bat-sim")
     p.add_argument("--domain", type=int, default=None, help="DDS domain of the link check (default 0; 1 on lo)")
+    add_lowstate_crc_option(p)
     a = p.parse_args(argv)
     try:
         from bat_deploy.apps.check import check_main
@@ -215,7 +220,7 @@ def _subcommand(name: str, argv: list[str]) -> int:
         print(f"bundle {b.name}: OK ({', '.join(b.controllers)})")
         return 0
     return check_main(str(a.bundle) if a.bundle else None, a.robot or ("g1" if a.interface else None),
-                      interface=a.interface, domain=a.domain)
+                      interface=a.interface, domain=a.domain, lowstate_crc=a.lowstate_crc == "on")
 
 
 if __name__ == "__main__":

@@ -20,11 +20,15 @@ def robot_backend_and_operators(args: argparse.Namespace, bundle: Bundle) -> tup
     if not args.interface:
         raise BatDeployError("--robot g1 needs --interface: the NIC wired to the robot (e.g. eth0), or lo for "
                              "the DDS simulator (bat-sim)")
+    from bat_deploy.apps.pairing import pairing_backend_kwargs, warn_pairing
     from bat_deploy.backends.dds.g1_backend import G1DdsBackend
     from bat_deploy.operators.remote import RemoteOperator
 
     domain = args.domain if args.domain is not None else (1 if args.interface == "lo" else 0)
-    backend = G1DdsBackend(args.interface, domain, bundle.robot, release_sport_mode=args.release_sport_mode)
+    pairing = pairing_backend_kwargs(args)
+    warn_pairing(pairing, args.interface)
+    backend = G1DdsBackend(args.interface, domain, bundle.robot, release_sport_mode=args.release_sport_mode,
+                           **pairing)
     print(f"bat-deploy: G1 on {args.interface} (DDS domain {domain}). Remote: start = ramp to the default pose, "
           "A = run, select = damp, L1+R1 = e-stop.", file=sys.stderr)
     return backend, [RemoteOperator()]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from datetime import UTC, datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +49,7 @@ class SessionOptions:
 
 def new_run_dir(root: Path, label: str) -> Path:
     """A fresh ``<root>/<UTC yyyymmdd-hhmmss>_<label>`` folder (suffixed when it exists)."""
-    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
     path = root / f"{stamp}_{label}"
     k = 1
     while path.exists():

@@ -3,6 +3,7 @@ running, traced allocations that survive are bounded by a few KB (Python's trans
 
 from __future__ import annotations
 
+import sys
 import tracemalloc
 
 from bat_deploy.config.bundle import load_bundle
@@ -33,5 +34,11 @@ def test_loop_memory_flat_over_400_ticks():
                  config=RunConfig(max_s=30), on_tick=on_tick)
     rt.run()
     assert rt.switches, "the window covers a switch into the dance tracker"
-    growth = sum(s.size_diff for s in snaps["b"].compare_to(snaps["a"], "lineno") if s.size_diff > 0)
-    assert growth < 8192, f"loop kept {growth} B over 400 ticks"
+    diffs = [s for s in snaps["b"].compare_to(snaps["a"], "lineno") if s.size_diff > 0]
+    growth = sum(s.size_diff for s in diffs)
+    kept_per_tick = sum(s.size_diff for s in diffs if s.count_diff >= 40)  # kept at least every 10th tick
+    assert kept_per_tick < 1024, f"loop keeps memory every few ticks: {kept_per_tick} B over 400 ticks"
+    # CPython 3.10 keeps one heap frame per function after its first call under tracing (3.11 moved frames onto
+    # a per-thread stack): a one-off bounded by the functions the loop calls, not growth per tick
+    one_off_bound = 8192 if sys.version_info >= (3, 11) else 32768
+    assert growth < one_off_bound, f"loop kept {growth} B over 400 ticks"

@@ -126,6 +126,11 @@ class LowStateDecoder:
         return self._s.crc_ok()
 
     @property
+    def crc(self) -> int:
+        """The crc field of the loaded sample as sent (0 from a simulator that computes none)."""
+        return int(self._s.u32[self._s.crc_word])
+
+    @property
     def tick(self) -> int:
         """Robot tick of the loaded sample."""
         return int(self._s.u32[self._tick])

@@ -19,7 +19,9 @@ Timing contract (wall clock, :class:`bat_deploy.backends.dds.clock.WallClock`):
   interval). The G1's motor drivers hold the last command between packets anyway (``unitree_rl_gym``'s
   Python deploy commands the real G1 at 50 Hz), so the republisher buys nothing the robot needs and
   costs the loop its timing. ``republish_hz`` keeps it available (it repeats the newest encoded command;
-  the loop only swaps a reference) for firmware that wants a steady 500 Hz stream.
+  the loop only swaps a reference) for firmware that wants a steady 500 Hz stream, and for simulator
+  bridges that compute the PD torque only when a lowcmd arrives and hold it until the next one
+  (unitree_mujoco: ``bat-deploy --robot g1 --lowcmd-hz 500``).
 
 Start-up (``connect``): join the domain on the chosen NIC only; wait for the first good lowstate
 (``connect_timeout_s``), latch its ``mode_machine``; refuse to start (FaultError) when anyone else is
@@ -56,9 +58,11 @@ class _LowStateInbox:
     """Newest good lowstate from the listener thread: ``latest = (raw, t_rx, seq)``, replaced atomically
     (``seq`` counts good samples)."""
 
-    def __init__(self, motor_index: np.ndarray, clock: Callable[[], float]) -> None:
+    def __init__(self, motor_index: np.ndarray, clock: Callable[[], float], check_crc: bool = True) -> None:
         self._check = LowStateDecoder(motor_index)  # used from the listener thread only
         self._clock = clock
+        self.check_crc = check_crc
+        self.bad_crc_zero = 0  # bad-CRC samples whose crc field is 0 (a simulator that computes none)
         self.latest: tuple[bytes, float, int] | None = None
         self.good = 0
         self.received = 0
@@ -78,9 +82,10 @@ class _LowStateInbox:
             if not self._check.load(raw):
                 self.bad_format += 1
                 continue
-            if not self._check.crc_ok():
+            if self.check_crc and not self._check.crc_ok():
                 self.bad_crc_streak += 1
                 self.bad_crc_total += 1
+                self.bad_crc_zero += self._check.crc == 0
                 continue
             self.bad_crc_streak = 0
             self.good += 1
@@ -113,6 +118,8 @@ class G1DdsBackend:
             not answer is reported on ``log`` and not refused.
         port_base: CycloneDDS port base (tests isolate runs with it).
         log: Where operator messages go (default: stderr).
+        lowstate_crc: False: accept lowstate samples whatever their CRC (for Unitree's Python simulator,
+            which leaves it 0; ``--lowstate-crc off``). Never on the robot: a corrupted sample would be used.
 
     Attributes:
         name, clock, realtime: See :class:`bat_deploy.core.backend.RobotBackend`.
@@ -126,7 +133,7 @@ class G1DdsBackend:
                  other_writer_window_s: float = 0.3, damp_kd: float | None = None,
                  republish_hz: float | None = None, release_sport_mode: bool = False,
                  builtin_check_s: float | None = 2.0, port_base: int = DEFAULT_PORT_BASE,
-                 log: Callable[[str], None] | None = None) -> None:
+                 log: Callable[[str], None] | None = None, lowstate_crc: bool = True) -> None:
         self.interface = check_interface(interface)
         self.domain = int(domain)
         self.table = joint_table
@@ -147,7 +154,8 @@ class G1DdsBackend:
         self.mode_machine = -1
         self.writes = 0
         self._log = log or (lambda msg: print(f"bat-deploy: {msg}", file=sys.stderr))
-        self._inbox = _LowStateInbox(joint_table.motor_index, self.clock.now)
+        self.lowstate_crc = bool(lowstate_crc)
+        self._inbox = _LowStateInbox(joint_table.motor_index, self.clock.now, check_crc=self.lowstate_crc)
         self._decoder = LowStateDecoder(joint_table.motor_index)
         self._encoder = LowCmdEncoder(joint_table.motor_index)
         self._damp = RobotCommand(joint_table.num_joints)
@@ -186,9 +194,12 @@ class G1DdsBackend:
         if not inbox.arrived.wait(self.connect_timeout_s):
             why = (f"{inbox.bad_crc_total} samples with a bad CRC" if inbox.bad_crc_total else
                    f"{inbox.received} samples" if inbox.received else "no samples")
+            hint = ("is the robot (or bat-sim) running on this interface and domain?" if not inbox.bad_crc_zero
+                    else f"{inbox.bad_crc_zero} of them carry crc = 0, as a simulator that computes no CRC sends "
+                         "(unitree_mujoco's Python simulator): pass --lowstate-crc off for such a simulator, "
+                         "never for the robot")
             raise FaultError(f"no valid rt/lowstate on interface {self.interface!r}, domain {self.domain} "
-                             f"within {self.connect_timeout_s:.1f} s ({why}): is the robot (or bat-sim) "
-                             "running on this interface and domain?")
+                             f"within {self.connect_timeout_s:.1f} s ({why}): {hint}")
         if self.builtin_check_s is not None and not self.release_sport_mode:
             name = self.builtin_controller(self.builtin_check_s)
             if name:
@@ -333,6 +344,11 @@ class G1DdsBackend:
     def bad_crc_total(self) -> int:
         """Lowstate samples rejected for their CRC since connect."""
         return self._inbox.bad_crc_total
+
+    @property
+    def bad_crc_zero(self) -> int:
+        """Of :attr:`bad_crc_total`, the samples whose crc field is 0 (a simulator that computes no CRC)."""
+        return self._inbox.bad_crc_zero
 
     @property
     def samples_received(self) -> int:

@@ -39,16 +39,18 @@ Add = Callable[[str, str, str, str], None]
 
 
 def check_link(interface: str, domain: int, table: JointTable, add: Add, seconds: float = 2.0,
-               connect_timeout_s: float = 3.0, port_base: int | None = None) -> None:
+               connect_timeout_s: float = 3.0, port_base: int | None = None, lowstate_crc: bool = True) -> None:
     """Run the link check, reporting rows through ``add(subject, check, status, detail)`` with status
-    ``ok``, ``warn`` or ``FAIL`` (the caller's report)."""
+    ``ok``, ``warn`` or ``FAIL`` (the caller's report). ``lowstate_crc`` False checks the link as
+    ``--lowstate-crc off`` runs it (samples accepted whatever their CRC)."""
     from bat_deploy.backends.dds.config import DEFAULT_PORT_BASE
     from bat_deploy.backends.dds.g1_backend import G1DdsBackend
 
     subject = f"link {interface} domain {domain}"
     log: list[str] = []
     be = G1DdsBackend(interface, domain, table, connect_timeout_s=connect_timeout_s, log=log.append,
-                      builtin_check_s=None, port_base=DEFAULT_PORT_BASE if port_base is None else port_base)
+                      builtin_check_s=None, port_base=DEFAULT_PORT_BASE if port_base is None else port_base,
+                      lowstate_crc=lowstate_crc)
     try:
         be.connect()
     except FaultError as exc:
@@ -100,18 +102,17 @@ def _listen(be: G1DdsBackend, table: JointTable, subject: str, add: Add, seconds
     rate = received / span
     add(subject, "lowstate rate", "ok" if rate >= MIN_RATE_HZ else "FAIL",
         f"{rate:.0f} Hz over {span:.1f} s ({received} samples; the G1 sends ~500 Hz)")
-    add(subject, "CRC", "ok" if bad == 0 else "FAIL", f"{bad} of {received} samples failed their CRC")
+    add(subject, "CRC", *_crc_finding(be, bad, received))
     add(subject, "freshness", "ok" if stale == 0 else "warn",
         f"newest sample at most {age_max * 1e3:.1f} ms old when read; {stale} stale read(s)")
     mm = be.mode_machine
     expected = MODE_MACHINES_29DOF if n == 29 else ()
     add(subject, "mode_machine", "ok" if not expected or mm in expected else "warn",
         f"{mm} (echoed in every lowcmd)" if not expected or mm in expected else
-        f"{mm}, but 29-DoF G1 units report {' or '.join(map(str, expected))} (4: a 23-DoF scene, 0: Unitree's "
-        "Python simulator): is this the robot the bundle was made for?")
-    advancing = len(ticks) > 1 and ticks[-1] > ticks[0]
-    add(subject, "robot tick", "ok" if advancing else "FAIL",
-        f"{ticks[0]} -> {ticks[-1]}" if ticks else "no good sample read")
+        f"{mm}, but 29-DoF G1 units report {' or '.join(map(str, expected))} (4: a 23-DoF scene, 0: a "
+        "simulator that leaves it unset, e.g. unitree_mujoco's Python simulator, where it is harmless: the "
+        "runtime echoes what it reads, nothing to pass): is this the robot the bundle was made for?")
+    add(subject, "robot tick", *_tick_finding(ticks))
     if not reads:
         return
     def beyond(margin: float) -> list[str]:
@@ -130,3 +131,32 @@ def _listen(be: G1DdsBackend, table: JointTable, subject: str, add: Add, seconds
     add(subject, "wireless remote", "ok" if keys_seen or stick_max > 0.1 else "warn",
         f"keys seen 0x{keys_seen:04x}, stick deflection up to {stick_max:.2f}" if keys_seen or stick_max > 0.1
         else "no key or stick input seen (press a button during the check to verify the remote)")
+
+
+def _crc_finding(be: G1DdsBackend, bad: int, received: int) -> tuple[str, str]:
+    """(status, detail) of the CRC row, saying what to pass when a simulator sends no CRC."""
+    if not be.lowstate_crc:
+        return "warn", (f"not checked (--lowstate-crc off): {received} samples accepted whatever their CRC; "
+                        "for a simulator that computes none, never for the robot")
+    if bad == 0:
+        return "ok", f"0 of {received} samples failed their CRC"
+    if be.bad_crc_zero >= bad:
+        return "FAIL", (f"{bad} of {received} samples failed their CRC, all with crc = 0: a simulator that "
+                        "computes no CRC (unitree_mujoco's Python simulator); pass --lowstate-crc off for it, "
+                        "never for the robot")
+    return "FAIL", f"{bad} of {received} samples failed their CRC (cable, switch or another publisher?)"
+
+
+def _tick_finding(ticks: list[int]) -> tuple[str, str]:
+    """(status, detail) of the robot-tick row. The runtime does not use the tick (freshness is the receive
+    time), so a simulator's constant 0 is a warning; a tick frozen elsewhere is a replayed or stuck stream."""
+    if not ticks:
+        return "FAIL", "no good sample read"
+    if len(ticks) > 1 and ticks[-1] > ticks[0]:
+        return "ok", f"{ticks[0]} -> {ticks[-1]}"
+    if ticks[0] == 0 and ticks[-1] == 0:
+        return "warn", ("stays 0: a simulator that does not count ticks (unitree_mujoco's Python simulator); "
+                        "the runtime judges freshness by receive time, so nothing to pass. On the robot the "
+                        "tick counts up: there, 0 means the lowstate is not from the robot's board")
+    return "FAIL", (f"frozen at {ticks[-1]}: the same lowstate is being replayed or the robot's board is stuck "
+                    "(the G1's tick counts up)")

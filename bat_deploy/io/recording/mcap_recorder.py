@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import os
 import time
-from datetime import UTC, datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +40,7 @@ ENCODE_SLICE = 2
 
 def default_run_path(root: str | Path = "runs", label: str = "run") -> Path:
     """``<root>/<UTC yyyymmdd-hhmmss>_<label>/run.mcap`` (the folder is not created here)."""
-    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
     return Path(root) / f"{stamp}_{label}" / "run.mcap"
 
 
