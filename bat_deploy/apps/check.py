@@ -1,5 +1,6 @@
 """``bat-deploy check [BUNDLE] [--robot g1] [--interface IF [--lowstate-crc off]]``: the bundle report as a
-table, and with an interface the pre-flight check of the G1 link. Nothing is published; exit 0 when clean, 1 otherwise."""
+table, and with an interface the pre-flight check of the G1 link. Nothing is published; exit 0 when clean,
+1 otherwise."""
 
 from __future__ import annotations
 
