@@ -23,6 +23,18 @@ arrows left stick; for unattended runs ``--remote-script "start@2,A@5"`` presses
 Faults for tests: ``--fault-script "silence@8+1,badcrc@9+0.2,mode_machine@10=6"`` (stop publishing, corrupt
 CRCs, change ``mode_machine`` at simulated seconds; ``+D`` duration in s, default to the end).
 
+Wire profiles (``--wire``): ``robot`` (default) behaves as above. ``unitree-python`` sends and accepts
+what unitree_mujoco's Python simulator does (its ``simulate_python/unitree_sdk2py_bridge.py``): lowstate
+with ``crc = 0``, ``tick = 0`` and ``mode_machine = 0``; every lowcmd applied whatever its CRC and
+``mode_machine``; the PD torque computed once when a lowcmd arrives and held until the next one. It lets the
+tests and a user rehearse ``bat-deploy --robot g1 --lowstate-crc off --lowcmd-hz 500`` without that simulator.
+
+``mode_pr`` (robot profile): lowstate reports the ``mode_pr`` of the last applied command, and a command
+in AB mode (``mode_pr = 1``) addresses the parallel ankle and waist pairs as motors A/B, mapped onto the
+model's serial pitch/roll joints by the idealised linkage ``A = pitch + roll``, ``B = pitch - roll``
+(equal lever arms; :func:`ab_to_pr`). A controller that sends PR targets flagged AB therefore misbehaves
+here as it would on the robot, instead of working by accident.
+
 Timing contract: one loop on absolute wall-clock deadlines (``time.sleep``, no spinning, so the
 controller keeps the CPU); per physics step it takes the newest lowcmd (raw bytes, ~1 us when there is
 none), steps physics, and publishes when due. A late loop catches up in physics and counts the overrun.
@@ -149,6 +161,50 @@ def parse_fault_script(spec: str, field: str = "--fault-script") -> list[WireFau
     return faults
 
 
+WIRE_PROFILES = ("robot", "unitree-python")
+"""``--wire`` choices (module docstring)."""
+MODE_AB = 1
+"""``mode_pr`` of a command addressing the parallel ankle/waist motors A/B directly."""
+PARALLEL_PAIRS = (("left_ankle_pitch_joint", "left_ankle_roll_joint"),
+                  ("right_ankle_pitch_joint", "right_ankle_roll_joint"),
+                  ("waist_pitch_joint", "waist_roll_joint"))
+"""(pitch, roll) joints driven through a parallel linkage on the G1 (motor slots 4/5, 10/11, 14/13)."""
+
+
+def refuse_foreign_lowstate(participant, interface: str, domain: int, seconds: float) -> None:
+    """ConfigError (exit 2) when another process already publishes ``rt/lowstate`` on this domain: two
+    simulators on one domain interleave their samples and each runtime would see both robots."""
+    if seconds <= 0:
+        return
+    watch = RawReader(participant, TOPIC_LOWSTATE, LowState_, depth=1)
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end and not watch.matched_writers():
+        time.sleep(0.02)
+    others = watch.matched_writers()
+    watch.close()
+    if others:
+        raise ConfigError("command line", "--domain",
+                          f"is {domain}, where {others} other process(es) already publish rt/lowstate on "
+                          f"{interface} (another bat-sim, or Unitree's simulator); expected a free domain: "
+                          f"bat-sim --domain N with bat-deploy --robot g1 --interface {interface} --domain N")
+
+
+def ab_to_pr(cmd: RobotCommand, pairs: Sequence[tuple[int, int]]) -> None:
+    """Rewrite an AB-mode command in place into the serial pitch/roll joints it drives (idealised linkage
+    ``A = pitch + roll``, ``B = pitch - roll``): targets ``pitch = (A + B) / 2``, ``roll = (A - B) / 2``
+    (rad, rad/s); torques ``tau_pitch = tau_A + tau_B``, ``tau_roll = tau_A - tau_B`` (Nm); the motors' PD
+    ``k (A* - A)`` and ``k (B* - B)`` act on each joint with gain ``k_A + k_B``. ``pairs``: joint indices of
+    (pitch, roll), where the command's pitch slot carries motor A and the roll slot motor B."""
+    for p, r in pairs:
+        for arr in (cmd.q_target, cmd.dq_target):
+            a, b = arr[p], arr[r]
+            arr[p], arr[r] = 0.5 * (a + b), 0.5 * (a - b)
+        a, b = cmd.tau_ff[p], cmd.tau_ff[r]
+        cmd.tau_ff[p], cmd.tau_ff[r] = a + b, a - b
+        for arr in (cmd.kp, cmd.kd):
+            arr[p] = arr[r] = arr[p] + arr[r]
+
+
 @dataclass
 class SimCounters:
     """What happened on the wire, and the ground truth a test needs (printed / written at exit).
@@ -164,6 +220,7 @@ class SimCounters:
     wrong_mode_machine: int = 0
     ignored_in_sport_mode: int = 0
     overruns: int = 0
+    ab_mode_commands: int = 0
     min_base_height_m: float = math.inf
     min_base_height_controlled_m: float = math.inf
     final_base_pos_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -181,13 +238,23 @@ class DdsSimulator:
         elastic_band: Hold the pelvis in a gantry until A is first pressed.
         sport_mode: Start with a built-in controller active (released via motion_switcher).
         log: Where messages go.
+        wire: ``robot`` or ``unitree-python`` (what unitree_mujoco's Python simulator sends and accepts;
+            module docstring).
+        foreign_check_s: Before publishing, listen this long for another ``rt/lowstate`` publisher on the
+            domain (another bat-sim, Unitree's simulator) and refuse to start beside it (0: do not check).
     """
 
     def __init__(self, interface: str = "lo", domain: int = 1, *, table: JointTable = G1_29DOF,
                  mjcf_path: str | Path | None = None, physics_hz: float = 500.0, lowstate_hz: float = 500.0,
                  mode_machine: int = 5, presses: Sequence[Press] = (), faults: Sequence[WireFault] = (),
                  sticks: Sequence[StickHold] = (), elastic_band: bool = False, sport_mode: bool = False,
-                 port_base: int = DEFAULT_PORT_BASE, log=None) -> None:
+                 port_base: int = DEFAULT_PORT_BASE, log=None, wire: str = "robot",
+                 foreign_check_s: float = 0.3) -> None:
+        if wire not in WIRE_PROFILES:
+            raise ConfigError("command line", "--wire", f"is {wire!r}; expected one of {', '.join(WIRE_PROFILES)}")
+        self.unitree_python = wire == "unitree-python"
+        if self.unitree_python:
+            mode_machine = 0
         ratio = physics_hz / lowstate_hz
         if lowstate_hz <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError("command line", "--lowstate-hz",
@@ -205,6 +272,11 @@ class DdsSimulator:
         self.physics.set_elastic_band(self._band)
         self.physics.reset()
         self.participant = p = open_participant(check_interface(interface), domain, port_base)
+        try:
+            refuse_foreign_lowstate(p, interface, domain, foreign_check_s)
+        except BaseException:
+            close_participant(p)
+            raise
         self._state_writer = RawWriter(p, TOPIC_LOWSTATE, LowState_)
         self._cmd_reader = RawReader(p, TOPIC_LOWCMD, LowCmd_, depth=1)
         self._switcher = MotionSwitcherService(p, "ai" if sport_mode else "", releases_needed=1)
@@ -216,6 +288,10 @@ class DdsSimulator:
         self._state = RobotState(n)
         self._cmd = RobotCommand(n)
         self._enabled = np.zeros(n, dtype=bool)
+        self._pairs = [(table.names.index(pj), table.names.index(rj)) for pj, rj in PARALLEL_PAIRS
+                       if pj in table.names and rj in table.names]
+        self._mode_pr = 0  # of the last applied command, reported in lowstate
+        self._held_tau = np.zeros(n)  # unitree-python: the PD torque computed when the last command arrived
         self._key_presses: list[Press] = []  # from the terminal, on the wall->sim timeline
         self._keys_sent = -1
         self._sticks = np.zeros(4)
@@ -268,12 +344,12 @@ class DdsSimulator:
             return
         c, dec = self.counters, self._dec
         c.commands += 1
-        if not dec.decode(samples[-1]):
+        if not dec.decode(samples[-1], check_crc=not self.unitree_python):
             c.bad_crc_commands += 1
             if c.bad_crc_commands == 1:
                 self._log("ignoring lowcmd with a bad CRC (as the robot does)")
             return
-        if dec.mode_machine != self.mode_machine:
+        if dec.mode_machine != self.mode_machine and not self.unitree_python:
             c.wrong_mode_machine += 1
             if c.wrong_mode_machine == 1:
                 self._log(f"ignoring lowcmd with mode_machine={dec.mode_machine} (robot reports "
@@ -290,8 +366,31 @@ class DdsSimulator:
         np.multiply(dec.tau[s], self._enabled, out=cmd.tau_ff)
         np.copyto(cmd.q_target, dec.q[s])
         np.copyto(cmd.dq_target, dec.dq[s])
+        controlled = cmd.enable and bool(cmd.kp.any())
+        if self.unitree_python:
+            self._hold_torque(cmd)
+        elif dec.mode_pr == MODE_AB:
+            c.ab_mode_commands += 1
+            if c.ab_mode_commands == 1:
+                self._log("lowcmd in AB mode (mode_pr=1): ankle and waist pairs commanded as motors A/B")
+            ab_to_pr(cmd, self._pairs)
+        self._mode_pr = 0 if self.unitree_python else dec.mode_pr
         self.physics.apply_command(cmd)
-        self._position_controlled = cmd.enable and bool(cmd.kp.any())
+        self._position_controlled = controlled
+
+    def _hold_torque(self, cmd: RobotCommand) -> None:
+        """unitree-python profile: the PD torque at this instant, held as feed-forward until the next command
+        (``ctrl = tau + kp (q* - q) + kd (dq* - dq)`` in unitree_mujoco's LowCmdHandler)."""
+        st, tau = self._state, self._held_tau
+        self.physics.fill_state(st)
+        np.subtract(cmd.q_target, st.q, out=tau)
+        tau *= cmd.kp
+        tau += cmd.tau_ff
+        np.subtract(cmd.dq_target, st.dq, out=cmd.tau_ff)
+        cmd.tau_ff *= cmd.kd
+        cmd.tau_ff += tau
+        cmd.kp.fill(0.0)
+        cmd.kd.fill(0.0)
 
     def _publish(self, t: float) -> None:
         mode_machine, corrupt = self.mode_machine, False
@@ -323,7 +422,9 @@ class DdsSimulator:
                 self.release_band("A pressed: the policy takes over")
             self._keys_sent = keys
             self._sticks_sent[:] = self._sticks
-        wire = enc.encode(round(t * 1000.0), mode_machine)
+        wire = enc.encode(0 if self.unitree_python else round(t * 1000.0), mode_machine, self._mode_pr)
+        if self.unitree_python:
+            wire[-4:] = b"\0\0\0\0"  # crc = 0: that simulator computes none
         if corrupt:
             wire[-1] ^= 0xFF
         self._state_writer.write(wire)
@@ -385,6 +486,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="start with a built-in controller active (release it with --release-sport-mode)")
     ap.add_argument("--duration", type=float, default=0.0, help="simulated seconds to run (0: forever)")
     ap.add_argument("--summary-json", default=None, help="write counters and ground truth here at exit")
+    ap.add_argument("--wire", choices=WIRE_PROFILES, default="robot",
+                    help="what to send and accept: 'robot' (default) or 'unitree-python' (crc 0, tick 0, "
+                         "mode_machine 0, PD torque held between commands, like unitree_mujoco's Python simulator)")
     ap.add_argument("--port-base", type=int, default=DEFAULT_PORT_BASE, help=argparse.SUPPRESS)
     return ap
 
@@ -400,7 +504,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                            presses=parse_remote_script(args.remote_script),
                            sticks=parse_stick_script(args.remote_script),
                            faults=parse_fault_script(args.fault_script), elastic_band=args.elastic_band,
-                           sport_mode=args.sport_mode, port_base=args.port_base)
+                           sport_mode=args.sport_mode, port_base=args.port_base, wire=args.wire)
     except BatDeployError as err:
         print(f"bat-sim: {err}", file=sys.stderr)
         return err.exit_code

@@ -44,14 +44,16 @@ class SimBodies:
         torso: Torso body (``torso_pos_w`` in the privileged state; push target).
         feet: Foot bodies (left, right); their collision geoms are the feet.
         floor: Floor geom; contacts with it define foot contact and falls.
-        imu_site: Site of the lowstate IMU (framequat, gyro and accelerometer sensors attached to it).
+        imu_site: Site of the lowstate IMU (framequat, gyro and accelerometer sensors attached to it); the
+            first of these names the MJCF has: ``imu_in_pelvis`` (this project's and holosoma's G1 models),
+            ``imu`` (Unitree's unitree_mujoco ``g1_29dof.xml`` / ``scene_29dof.xml``).
     """
 
     base: str = "pelvis"
     torso: str = "torso_link"
     feet: tuple[str, str] = ("left_ankle_roll_link", "right_ankle_roll_link")
     floor: str = "floor"
-    imu_site: str = "imu_in_pelvis"
+    imu_site: tuple[str, ...] = ("imu_in_pelvis", "imu")
 
 
 @dataclass(frozen=True)
@@ -171,6 +173,15 @@ def _named_id(model: mujoco.MjModel, path: Path, obj: mujoco.mjtObj, name: str, 
     return int(i)
 
 
+def _first_named_id(model: mujoco.MjModel, path: Path, obj: mujoco.mjtObj, names: tuple[str, ...], what: str) -> int:
+    """Id of the first of ``names`` the model has; ConfigError listing them all when it has none."""
+    for name in names:
+        i = mujoco.mj_name2id(model, obj, name)
+        if i >= 0:
+            return int(i)
+    raise ConfigError(path, what, f"expected a {what} named {' or '.join(map(repr, names))}")
+
+
 class _Gather(Stateful):
     """A motor-order view of scattered MjData entries: a zero-copy slice when the addresses are
     contiguous and increasing (the project's MJCF), else a preallocated buffer refreshed by ``np.take``."""
@@ -249,7 +260,7 @@ class G1Physics(Stateful):
         self._torso_body = _named_id(m, path, mujoco.mjtObj.mjOBJ_BODY, b.torso, "body")
         feet = [_named_id(m, path, mujoco.mjtObj.mjOBJ_BODY, f, "body") for f in b.feet]
         self._floor = _named_id(m, path, mujoco.mjtObj.mjOBJ_GEOM, b.floor, "geom")
-        site = _named_id(m, path, mujoco.mjtObj.mjOBJ_SITE, b.imu_site, "site")
+        site = _first_named_id(m, path, mujoco.mjtObj.mjOBJ_SITE, b.imu_site, "site")
         quat_adr = _sensor_adr(m, path, site, mujoco.mjtSensor.mjSENS_FRAMEQUAT, "framequat")
         gyro_adr = _sensor_adr(m, path, site, mujoco.mjtSensor.mjSENS_GYRO, "gyro")
         acc_adr = _sensor_adr(m, path, site, mujoco.mjtSensor.mjSENS_ACCELEROMETER, "accelerometer")

@@ -230,13 +230,14 @@ class LowCmdDecoder:
         self.mode_pr = 0
         self.mode_machine = 0
 
-    def decode(self, raw: bytes | bytearray | memoryview) -> bool:
-        """Decode one wire sample; False (attributes unchanged) for a wrong size/header or a bad CRC."""
+    def decode(self, raw: bytes | bytearray | memoryview, check_crc: bool = True) -> bool:
+        """Decode one wire sample; False (attributes unchanged) for a wrong size/header or, unless
+        ``check_crc`` is False (a simulator that accepts anything), a bad CRC."""
         s = self._s
         if len(raw) != s.size or raw[:HEADER_BYTES] != ENCAPSULATION_HEADER:
             return False
         s.bytes[:] = raw
-        if not s.crc_ok():
+        if check_crc and not s.crc_ok():
             return False
         s.f32.take(self._gather, out=self._floats, mode="clip")
         s.u8.take(self._modes, out=self.mode, mode="clip")

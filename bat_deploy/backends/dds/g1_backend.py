@@ -218,7 +218,12 @@ class G1DdsBackend:
             raise FaultError(f"another process is already publishing rt/lowcmd on domain {self.domain} "
                              f"({others} writer(s), {samples} recent sample(s)); refusing to start. Stop "
                              "the other controller first (if it just crashed, its DDS lease expires within "
-                             "~10 s).")
+                             f"~10 s).{self._shared_host_hint()}")
+        sources = self._state_reader.matched_writers()
+        if sources > 1:
+            raise FaultError(f"{sources} processes publish rt/lowstate on interface {self.interface!r}, domain "
+                             f"{self.domain} (two simulators, or a simulator beside the robot); refusing to start: "
+                             f"their samples would interleave.{self._shared_host_hint()}")
         raw = inbox.latest[0]  # type: ignore[index]
         self._decoder.load(raw)
         self.mode_machine = self._decoder.mode_machine
@@ -354,6 +359,14 @@ class G1DdsBackend:
     def samples_received(self) -> int:
         """Lowstate samples received since connect (good or not)."""
         return self._inbox.received
+
+    def _shared_host_hint(self) -> str:
+        """What to pass when two users (or a test and a user) share a host's loopback."""
+        if self.interface != "lo":
+            return ""
+        return (f" On a shared host give each simulator/runtime pair its own domain: bat-sim --domain N and "
+                f"bat-deploy --robot g1 --interface lo --domain N (N other than {self.domain}), and its own "
+                "--zenoh-endpoint when telemetry is on.")
 
     def _echo(self) -> int:
         """``mode_machine`` to send: the robot's current one (so damping is accepted after a change)."""

@@ -30,7 +30,10 @@ class RobotLink:
             src = config.zenoh_config or "telemetry config"
             field = "listen.endpoints" if config.zenoh_config else "endpoint"
             where = ", ".join(self.info.endpoints)
-            raise ConfigError(src, field, f"cannot open the zenoh session on {where}: {e}") from None
+            hint = ("; another bat-deploy on this host already listens there: pass --zenoh-endpoint "
+                    "tcp/127.0.0.1:PORT with a free PORT (and the same --endpoint to bat-monitor and bat-deploy "
+                    "send)" if "in use" in str(e) and not config.zenoh_config else "")
+            raise ConfigError(src, field, f"cannot open the zenoh session on {where}: {e}{hint}") from None
         self._closed = False
 
     @property
