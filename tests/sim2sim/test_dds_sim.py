@@ -246,13 +246,15 @@ def test_terminal_keys_press_remote_buttons() -> None:
         sim.close()
 
 
-def _robot_against_bat_sim(tmp_path: Path, domain: int, remote_script: str, *cli: str) -> dict:
-    """``bat-deploy --robot g1 --interface lo`` (extra ``cli`` arguments) against ``bat-sim`` with a gantry and
-    ``remote_script``; returns bat-sim's ground truth. The robot run must exit 0."""
+def _robot_against_bat_sim(tmp_path: Path, domain: int, remote_script: str, *cli: str,
+                           sim_args: tuple[str, ...] = ()) -> dict:
+    """``bat-deploy --robot g1 --interface lo`` (extra ``cli`` arguments) against ``bat-sim`` (extra
+    ``sim_args``) with a gantry and ``remote_script``; returns bat-sim's ground truth. The robot run must
+    exit 0; its stderr is left in ``tmp_path / "robot.stderr"``."""
     sim_json = tmp_path / "sim.json"
     sim = subprocess.Popen([sys.executable, "-m", "sim2sim.dds_sim", "--domain", str(domain), "--elastic-band",
-                            "--remote-script", remote_script, "--duration", "40", "--summary-json", str(sim_json)],
-                           cwd=ROOT)
+                            "--remote-script", remote_script, "--duration", "40", "--summary-json", str(sim_json),
+                            *sim_args], cwd=ROOT)
     try:
         robot = subprocess.run([sys.executable, "-m", "bat_deploy.apps.cli", "--robot", "g1", "--interface", "lo",
                                 "--domain", str(domain), "--summary", str(tmp_path / "robot.json"), *cli],
@@ -260,6 +262,7 @@ def _robot_against_bat_sim(tmp_path: Path, domain: int, remote_script: str, *cli
     finally:
         sim.terminate()
         sim.wait(timeout=20)
+    (tmp_path / "robot.stderr").write_text(robot.stderr)
     assert robot.returncode == 0, robot.stderr[-3000:]
     return json.loads(sim_json.read_text())
 
@@ -337,3 +340,110 @@ def test_refuses_to_start_while_the_builtin_controller_owns_the_motors(capsys) -
         sim.join()
     assert code == 1 and "'ai' controller is active" in capsys.readouterr().out
     assert sim.sim.counters.commands == 0
+
+
+# ------------------------------------------------------------------- pairing with Unitree's simulators
+def test_link_check_explains_a_unitree_python_simulator_and_names_what_to_pass(capsys) -> None:
+    """Against what unitree_mujoco's Python simulator sends (crc 0, tick 0, mode_machine 0), ``bat-deploy check``
+    fails naming ``--lowstate-crc off``; with it, the three findings are warnings that say why."""
+    sim = SimThread(41, 6.0, wire="unitree-python")
+    try:
+        code = check_main(None, "g1", interface="lo", domain=41, link_s=0.5, port_base=PORT_BASE)
+        out = " ".join(capsys.readouterr().out.split())
+        assert code == 1 and "carry crc = 0" in out and "pass --lowstate-crc off" in out
+        code = check_main(None, "g1", interface="lo", domain=41, link_s=1.0, port_base=PORT_BASE, lowstate_crc=False)
+        out = " ".join(capsys.readouterr().out.split())
+    finally:
+        sim.sim.stop()
+        sim.join()
+    assert code == 0, out
+    assert "not checked (--lowstate-crc off)" in out
+    assert "stays 0: a simulator that does not count ticks" in out
+    assert "0, but 29-DoF G1 units report 5 or 6" in out and "nothing to pass" in out
+
+
+def test_robot_drives_a_held_torque_simulator_with_the_pairing_options(tmp_path) -> None:
+    """``--lowstate-crc off --lowcmd-hz 500`` against bat-sim speaking like unitree_mujoco's Python simulator
+    (no CRC, PD torque held between commands): loud warnings, commands arrive at ~500 Hz, the robot ramps,
+    holds and walks without falling."""
+    task = tmp_path / "task.yaml"
+    task.write_text("name: unitree\nsegments:\n  - {kind: stand, duration_s: 1.5}\n"
+                    "  - {kind: walk, duration_s: 2.5, vx: 0.4}\n")
+    domain = 100 + (os.getpid() + 53) % 100
+    truth = _robot_against_bat_sim(tmp_path, domain, "start@1,A@4.5", "--task", str(task), "--runs",
+                                   str(tmp_path / "runs"), "--quiet", "--no-record", "--lowstate-crc", "off",
+                                   "--lowcmd-hz", "500", sim_args=("--wire", "unitree-python"))
+    err = (tmp_path / "robot.stderr").read_text()
+    assert "WARNING: --lowstate-crc off" in err and "WARNING: --lowcmd-hz 500" in err
+    summary = json.loads((tmp_path / "robot.json").read_text())
+    assert summary["stop_reason"] == "task complete" and all(s["success"] for s in summary["segments"])
+    assert truth["bad_crc_commands"] == 0 and truth["commands"] > 150 * 8.5  # ~8.5 s of 500 Hz (50 Hz: ~425)
+    assert truth["min_base_height_controlled_m"] > 0.6 and truth["final_base_pos_w"][0] > 0.5
+
+
+def test_without_the_option_a_crc_less_simulator_is_refused_naming_it(tmp_path) -> None:
+    sim = SimThread(42, 8.0, wire="unitree-python")
+    be = G1DdsBackend("lo", 42, G1_29DOF, port_base=PORT_BASE, connect_timeout_s=1.0, log=lambda msg: None,
+                      builtin_check_s=None)
+    try:
+        with pytest.raises(FaultError, match=r"crc = 0.*pass --lowstate-crc off"):
+            be.connect()
+    finally:
+        be.close()
+        sim.sim.stop()
+        sim.join()
+
+
+def test_bat_sim_honours_mode_pr_like_the_robot() -> None:
+    """A command flagged AB (mode_pr 1) drives the ankle motors A/B: a pitch-only target in PR mode becomes
+    pitch and roll in AB mode; lowstate reports the mode of the applied command."""
+    from sim2sim.dds_sim import MODE_AB, ab_to_pr
+
+    cmd = RobotCommand(N)
+    lp, lr = G1_29DOF.index("left_ankle_pitch_joint"), G1_29DOF.index("left_ankle_roll_joint")
+    cmd.q_target[lp], cmd.q_target[lr], cmd.kp[lp], cmd.kp[lr], cmd.tau_ff[lp] = 0.2, 0.0, 20.0, 20.0, 1.0
+    ab_to_pr(cmd, [(lp, lr)])
+    assert (cmd.q_target[lp], cmd.q_target[lr]) == pytest.approx((0.1, 0.1))
+    assert (cmd.kp[lp], cmd.kp[lr], cmd.tau_ff[lp], cmd.tau_ff[lr]) == pytest.approx((40.0, 40.0, 1.0, 1.0))
+
+    sim = SimThread(43, 4.0, elastic_band=True)
+    be = G1DdsBackend("lo", 43, G1_29DOF, port_base=PORT_BASE, log=lambda msg: None, mode_pr=MODE_AB)
+    state, dec = RobotState(N), LowStateDecoder(G1_29DOF.motor_index)
+    try:
+        be.connect()
+        be.activate()
+        hold = RobotCommand(N)
+        hold.enable = True
+        hold.q_target[:], hold.kp[:], hold.kd[:] = G1_29DOF.default_pose, G1_29DOF.kp * 2, G1_29DOF.kd * 2
+        hold.q_target[lp], hold.q_target[lr] = 0.2, 0.0  # meant as PR, sent as AB
+        t_end = time.perf_counter() + 1.5
+        while time.perf_counter() < t_end:
+            assert be.read(state), be.fault
+            be.write(hold)
+            time.sleep(0.02)
+        dec.load(be._inbox.latest[0])
+    finally:
+        be.close()
+        sim.join()
+    assert sim.sim.counters.ab_mode_commands > 10 and dec.mode_pr == MODE_AB
+    assert abs(state.q[lr] - 0.1) < 0.05, f"ankle roll at {state.q[lr]:.2f} rad: the AB command moved it"
+
+
+def test_two_lowstate_sources_on_one_domain_are_refused_naming_domain() -> None:
+    sim = SimThread(44, 6.0)
+    try:
+        with pytest.raises(ConfigError, match=r"--domain.*other process.*publish rt/lowstate"):
+            DdsSimulator("lo", 44, port_base=PORT_BASE, log=lambda msg: None)
+        p = open_participant("lo", 44, PORT_BASE)  # a second simulator that did not check
+        other = RawWriter(p, TOPIC_LOWSTATE, LowState_)
+        be = G1DdsBackend("lo", 44, G1_29DOF, port_base=PORT_BASE, log=lambda msg: None, builtin_check_s=None)
+        try:
+            with pytest.raises(FaultError, match=r"2 processes publish rt/lowstate.*--domain N"):
+                be.connect()
+        finally:
+            be.close()
+            other.close()
+            close_participant(p)
+    finally:
+        sim.sim.stop()
+        sim.join()
