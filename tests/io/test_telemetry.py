@@ -318,8 +318,9 @@ def test_default_session_is_loopback_only_and_quiet() -> None:
 
 def test_busy_port_is_a_clear_error(make_link, endpoint) -> None:
     make_link()
-    with pytest.raises(ConfigError, match="cannot open the zenoh session"):
+    with pytest.raises(ConfigError, match="cannot open the zenoh session") as err:
         OperatorLink(TelemetryConfig(endpoint=endpoint), 29, OperatorInputs())
+    assert "another bat-deploy on this host already listens there: pass --zenoh-endpoint" in str(err.value)
 
 
 def test_shipped_network_examples_validate(tmp_path: Path) -> None:

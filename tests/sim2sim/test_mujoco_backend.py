@@ -263,6 +263,26 @@ def test_user_model_with_other_actuator_order_is_mapped_by_name(tmp_path: Path) 
     np.testing.assert_allclose(states[1].tau_est, states[0].tau_est, atol=1e-6)
 
 
+def test_unitree_mujoco_imu_site_name_is_accepted(tmp_path: Path) -> None:
+    """Unitree's unitree_mujoco G1 scenes (scene_29dof.xml) name the pelvis IMU site ``imu``: the same model
+    with that name reads the same IMU; a model with neither name is refused naming both."""
+    renamed = tmp_path / "unitree_named.xml"
+    renamed.write_text(MJCF_PATH.read_text().replace('"imu_in_pelvis"', '"imu"'))
+    states = []
+    for phys in (G1Physics(), G1Physics(renamed)):
+        phys.apply_command(pd_hold())
+        phys.step(100)
+        states.append(RobotState(N))
+        phys.fill_state(states[-1])
+    assert states[0].imu_quat_wxyz[0] != 0.0
+    np.testing.assert_array_equal(states[1].imu_quat_wxyz, states[0].imu_quat_wxyz)
+    np.testing.assert_array_equal(states[1].gyro, states[0].gyro)
+    neither = tmp_path / "no_imu.xml"
+    neither.write_text(MJCF_PATH.read_text().replace('"imu_in_pelvis"', '"body_imu"'))
+    with pytest.raises(ConfigError, match="expected a site named 'imu_in_pelvis' or 'imu'"):
+        G1Physics(neither)
+
+
 def test_bad_mjcf_is_a_config_error(tmp_path: Path) -> None:
     xml = MJCF_PATH.read_text().replace('name="left_knee_joint"', 'name="left_knee"')
     xml = xml.replace('joint="left_knee_joint"', 'joint="left_knee"')
