@@ -43,7 +43,7 @@ for v in $PYTHONS; do
   fi
   echo "--- $torch_note"
   log=$venv/pytest.log
-  "$py" -m pytest -p no:cacheprovider -q -rs "$@" 2>&1 | tee "$log"
+  "$py" -m pytest -p no:cacheprovider -rs "$@" 2>&1 | tee "$log"
   code=${PIPESTATUS[0]}
   results+=("python $v ($("$py" -c 'import platform; print(platform.python_version())')): exit $code, $(grep -E '[0-9]+ (passed|failed|errors?)' \
     "$log" | tail -1 | tr -d '=' | sed 's/^ *//') [$torch_note]")
