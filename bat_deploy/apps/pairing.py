@@ -6,7 +6,8 @@ Each is explicit, off by default, and announced with a loud warning at start-up 
   so every sample would be rejected. On the robot this would let a corrupted sample reach the policy.
 * ``--lowcmd-hz HZ``: republish the newest lowcmd at HZ from a thread (``G1DdsBackend(republish_hz=...)``).
   Unitree's simulators compute the PD torque only when a lowcmd arrives and hold that torque until the next
-  one; at the 50 Hz control rate a stiff PD held for 20 ms goes unstable. 500 matches Unitree's examples.
+  one; at the 50 Hz control rate a stiff PD held for 20 ms goes unstable. Use the simulator's physics rate
+  (200 for unitree_mujoco's Python simulator, 500 as Unitree's examples for the C++ one).
   Costs the loop timing on a 2-core PC (see ``bat_deploy.backends.dds.g1_backend``); the robot does not need it.
 
 ``mode_machine = 0`` and a tick that stays 0 (both from Unitree's Python simulator) need no option: the
@@ -38,8 +39,9 @@ def add_pairing_options(p: argparse.ArgumentParser) -> None:
     """The simulator-pairing options of a run (see the module docstring)."""
     add_lowstate_crc_option(p)
     p.add_argument("--lowcmd-hz", type=float, default=None, metavar="HZ",
-                   help="robot: republish the newest lowcmd at HZ (e.g. 500) for simulators that hold the PD "
-                        "torque between commands (unitree_mujoco); default: one lowcmd per 50 Hz tick")
+                   help="robot: republish the newest lowcmd at HZ (the simulator's physics rate: 200 for "
+                        "unitree_mujoco's Python simulator) for simulators that hold the PD torque between "
+                        "commands; default: one lowcmd per 50 Hz tick")
 
 
 def pairing_backend_kwargs(args: argparse.Namespace) -> dict[str, Any]:
