@@ -73,6 +73,10 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--parallel-inference", action="store_true",
                    help="run the tracker's graph on a worker thread beside the loop (identical results; faster "
                         "only with a free core - compare with `bat-deploy bench`)")
+    p.add_argument("--foxglove", action="store_true",
+                   help="serve the run live to Foxglove (3D G1, joints, switcher, log) and write foxglove.mcap")
+    p.add_argument("--foxglove-port", type=int, default=8765, help="Foxglove WebSocket port (default 8765)")
+    p.add_argument("--foxglove-host", default="127.0.0.1", help="loopback address to listen on (default 127.0.0.1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -128,7 +132,11 @@ def run_main(args: argparse.Namespace) -> int:
     from bat_deploy.switching.modes import make_mode
 
     refuse_outside_robot(args)
-    bundle = load_bundle(args.bundle)
+    if args.foxglove:  # checked before anything slow
+        from bat_deploy.io.foxglove.sink import check_listen_host
+
+        check_listen_host(args.foxglove_host)
+    bundle = load_bundle(args.bundle, target_robot=args.robot)
     clip = bundle.controllers["pi_c"].clip_frames
     # On the robot nothing walks or dances by itself unless a task says so: the default there is to stand
     # and be steered by the remote's sticks. The simulation default is the demo.
@@ -145,7 +153,9 @@ def run_main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise BatDeployError(str(exc)) from None
     opts = SessionOptions(run_root=args.runs, label=args.sim or args.robot, record=not args.no_record,
-                          progress=not args.quiet, summary_path=args.summary, max_s=args.max_s)
+                          progress=not args.quiet, summary_path=args.summary, max_s=args.max_s,
+                          foxglove_port=args.foxglove_port if args.foxglove else None,
+                          foxglove_host=args.foxglove_host)
     op_opts = OperatorOptions(telemetry=args.telemetry, commands=args.commands, zenoh_config=args.zenoh_config,
                               endpoint=args.zenoh_endpoint, tick_decimation=args.tick_decimation,
                               keyboard=not args.no_keyboard)
@@ -153,9 +163,6 @@ def run_main(args: argparse.Namespace) -> int:
         backend, operators = _sim_backend_and_operators(args, bundle)
     else:
         from bat_deploy.apps.robot_session import robot_backend_and_operators
-        from bat_deploy.config.bundle import require_robot_sensors
-
-        require_robot_sensors(bundle)
         backend, operators = robot_backend_and_operators(args, bundle)
     stack = OperatorStack(op_opts, bundle.robot.num_joints, [t.name for t in tasks], clock=backend.clock.now)
     try:

@@ -9,16 +9,18 @@ SHA-256::
     $XDG_CACHE_HOME/bat-deploy/policies/holosoma-inference-0.1.3/holosoma_inference/models/...
     (~/.cache/... when XDG_CACHE_HOME is unset)
 
-Resolution of a ``package:<pkg>/<path>`` reference (:func:`resolve_package_file`):
+Resolution of a ``package:<pkg>/<path>`` reference (:func:`package_root`, called by
+``bat_deploy.config.bundle_files.resolve_file``):
 
 1. an installed ``<pkg>`` whose file is the pinned one (or any installed package file, for references this
    module does not pin);
 2. for a pinned file: the cache, filled on first use with a progress line on stderr (or ahead of time with
    ``bat-deploy policies fetch``); a cache file that no longer hashes to its pin is fetched again.
 
-Every reference must resolve, after following links, to a file inside the package or the cache folder
-(``package:pkg/../../etc/x`` and links pointing out are refused), and every pinned file is hash-checked
-whenever it is resolved. Nothing here is on the control path: it runs when a bundle is loaded.
+The resolved file must lie, after following links, inside the package or the cache folder
+(``package:pkg/../../etc/x`` and links pointing out are refused by ``resolve_file``); a pinned file is
+hash-checked here whenever it is resolved, and the manifest's own SHA-256 is checked by the loader.
+Nothing here is on the control path: it runs when a bundle is loaded.
 """
 
 from __future__ import annotations
@@ -111,25 +113,9 @@ def sha256_file(path: Path) -> str:
 def split_reference(ref: str, src: str | Path, field: str) -> tuple[str, str]:
     """(package, path inside it) of ``package:<pkg>/<path>``; ConfigError unless both parts are sane."""
     pkg, _, rel = ref.removeprefix(PACKAGE_PREFIX).partition("/")
-    if not pkg.isidentifier() or not rel or "\0" in rel or rel.startswith("/"):
+    if not pkg.isidentifier() or not rel or rel.startswith("/"):
         raise ConfigError(src, field, f"is {ref!r}; expected package:<package>/<path inside the package>")
     return pkg, rel
-
-
-def pinned_sha256(ref: str) -> str | None:
-    """The pinned SHA-256 of a ``package:`` reference, or None when this module does not pin it."""
-    pkg, _, rel = ref.removeprefix(PACKAGE_PREFIX).partition("/")
-    dist = PINNED.get(pkg)
-    return dist.files.get(rel) if dist is not None and ref.startswith(PACKAGE_PREFIX) else None
-
-
-def inside(root: Path, rel: str, src: str | Path, field: str, what: str) -> Path:
-    """``root / rel`` with links resolved; ConfigError when it lands outside ``root`` (itself resolved)."""
-    top = root.resolve()
-    path = (top / rel).resolve()
-    if not path.is_relative_to(top):
-        raise ConfigError(src, field, f"resolves to {str(path)!r}, outside {what} ({top}); expected a file inside it")
-    return path
 
 
 def installed_root(pkg: str) -> Path | None:
@@ -143,35 +129,36 @@ def installed_root(pkg: str) -> Path | None:
     return Path(next(iter(spec.submodule_search_locations)))
 
 
-def resolve_package_file(ref: str, src: str | Path, field: str, *, fetch: bool = True,
-                         progress: Callable[[str], None] | None = None) -> Path:
-    """Resolve ``package:<pkg>/<path>`` to a file inside the installed package or the cache (see module
-    docstring). ``fetch`` False: never download (ConfigError naming the command instead). Raises
-    ConfigError naming ``src`` and ``field`` for a reference that cannot be resolved."""
+def _is_pinned_file(root: Path, rel: str, pin: str) -> bool:
+    """``root / rel`` is a file inside ``root`` (links resolved) with the pinned SHA-256."""
+    path = (root / rel).resolve()
+    return path.is_relative_to(root.resolve()) and path.is_file() and sha256_file(path) == pin
+
+
+def package_root(ref: str, src: str | Path, field: str, *, fetch: bool = True,
+                 progress: Callable[[str], None] | None = None) -> tuple[Path, str, str]:
+    """(folder, path inside it, what the folder is) that ``package:<pkg>/<path>`` resolves in: the installed
+    package, or for a pinned file that the installed package does not hold as pinned, the policy cache
+    (filled now unless ``fetch`` is False). The caller checks that the file lies inside the folder after
+    resolving links. ConfigError naming ``src`` and ``field`` when neither has it."""
     pkg, rel = split_reference(ref, src, field)
     dist = PINNED.get(pkg)
-    pinned = dist.files.get(rel) if dist is not None else None
+    pin = dist.files.get(rel) if dist is not None else None
     root = installed_root(pkg)
-    if root is not None:
-        path = inside(root, rel, src, field, f"package {pkg}")
-        if pinned is None or (path.is_file() and sha256_file(path) == pinned):
-            return path
-    if dist is None or pinned is None:
-        if root is None:
-            raise ConfigError(src, field, f"refers to package {pkg!r}, which is not installed; expected an "
-                                          "installed package (or a file in the bundle folder)")
-        return path
-    path = inside(package_cache(dist), rel, src, field, "the policy cache")
-    if path.is_file() and sha256_file(path) == pinned:
-        return path
-    if not fetch:
-        raise ConfigError(src, field, f"{ref} is not in the policy cache ({package_cache(dist)}); run "
-                                      f"`{FETCH_HINT}`")
-    try:
-        fetch_distribution(dist, progress=progress)
-    except PolicyFetchError as exc:
-        raise ConfigError(src, field, str(exc)) from None
-    return path
+    if root is not None and (pin is None or _is_pinned_file(root, rel, pin)):
+        return root, rel, f"package {pkg!r}"
+    if dist is None or pin is None:
+        raise ConfigError(src, field, f"refers to package {pkg!r}, which is not installed; expected an installed "
+                                      "package (or a file in the bundle folder)")
+    cache = package_cache(dist)
+    if not _is_pinned_file(cache, rel, pin):
+        if not fetch:
+            raise ConfigError(src, field, f"{ref} is not in the policy cache ({cache}); run `{FETCH_HINT}`")
+        try:
+            fetch_distribution(dist, progress=progress)
+        except PolicyFetchError as exc:
+            raise ConfigError(src, field, str(exc)) from None
+    return cache, rel, f"the policy cache {str(cache)!r}"
 
 
 def fetch_distribution(dist: PinnedDistribution = HOLOSOMA, *, progress: Callable[[str], None] | None = None,

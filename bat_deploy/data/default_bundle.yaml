@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/bundle.schema.json
 schema: bat-deploy/bundle@1
 # The default controller pair: real public G1 policies from the PyPI package holosoma-inference 0.1.3,
 # loaded from an installed holosoma-inference or from the per-user policy cache that

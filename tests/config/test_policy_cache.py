@@ -10,10 +10,10 @@ import sys
 from pathlib import Path
 
 import pytest
-import yaml
 
 from bat_deploy.apps.cli import main as bat_deploy
-from bat_deploy.config.bundle import DEFAULT_MANIFEST, load_bundle, resolve_file
+from bat_deploy.config.bundle import load_bundle
+from bat_deploy.config.bundle_files import DEFAULT_MANIFEST, resolve_file
 from bat_deploy.config.policy_cache import HOLOSOMA, package_cache, sha256_file
 from bat_deploy.core.errors import ConfigError
 
@@ -111,11 +111,3 @@ def test_references_stay_inside_the_package_or_the_cache(no_package, filled_cach
     link.symlink_to(outside)
     with pytest.raises(ConfigError, match="outside the policy cache"):
         resolve_file(PAIR[0], tmp_path, src, "controllers.pi_d.onnx.path")
-
-
-def test_a_package_file_without_a_hash_is_refused(tmp_path):
-    m = yaml.safe_load(DEFAULT_MANIFEST.read_text())
-    m["controllers"]["pi_d"]["onnx"] = {"path": "package:json/__init__.py"}
-    (tmp_path / "bundle.yaml").write_text(yaml.safe_dump(m))
-    with pytest.raises(ConfigError, match=r"controllers\.pi_d\.onnx\.sha256.*is missing"):
-        load_bundle(tmp_path)
