@@ -97,7 +97,7 @@ def test_unreachable_index_names_what_to_run_and_nothing_runs(no_package, monkey
 
 def test_references_stay_inside_the_package_or_the_cache(no_package, filled_cache, tmp_path):
     src = tmp_path / "bundle.yaml"
-    with pytest.raises(ConfigError, match="outside package json"):
+    with pytest.raises(ConfigError, match="outside package 'json'"):
         resolve_file("package:json/../os.py", tmp_path, src, "controllers.pi_d.onnx.path")
     with pytest.raises(ConfigError, match="expected package:<package>/<path"):
         resolve_file("package:json//etc/passwd", tmp_path, src, "controllers.pi_d.onnx.path")
