@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # One-time set-up on a fresh machine: a virtual environment in .venv with bat-deploy. Safe to re-run.
 #   bash scripts/setup.sh            runtime only: what the demo and the robot need (numpy, onnxruntime,
-#                                    mujoco, cyclonedds, eclipse-zenoh, pyyaml, mcap, rich, matplotlib);
+#                                    mujoco, cyclonedds, eclipse-zenoh, pyyaml, mcap, rich, matplotlib,
+#                                    foxglove-sdk);
 #                                    no torch, no holosoma-inference (the default policy pair is fetched
 #                                    into the per-user cache on first use: bat-deploy policies fetch)
 #   bash scripts/setup.sh --all      everything: also the export extra (CPU torch, onnx) and the test tools
