@@ -138,27 +138,28 @@ def _is_pinned_file(root: Path, rel: str, pin: str) -> bool:
 def package_root(ref: str, src: str | Path, field: str, *, fetch: bool = True,
                  progress: Callable[[str], None] | None = None) -> tuple[Path, str, str]:
     """(folder, path inside it, what the folder is) that ``package:<pkg>/<path>`` resolves in: the installed
-    package, or for a pinned file that the installed package does not hold as pinned, the policy cache
-    (filled now unless ``fetch`` is False). The caller checks that the file lies inside the folder after
-    resolving links. ConfigError naming ``src`` and ``field`` when neither has it."""
+    package, or for a pinned distribution whose file the installed package does not hold as pinned (or that
+    is not installed), the policy cache, filled now with the pinned files unless ``fetch`` is False. The
+    caller checks that the file lies inside the folder after resolving links. ConfigError naming ``src`` and
+    ``field`` when neither has it."""
     pkg, rel = split_reference(ref, src, field)
     dist = PINNED.get(pkg)
     pin = dist.files.get(rel) if dist is not None else None
     root = installed_root(pkg)
     if root is not None and (pin is None or _is_pinned_file(root, rel, pin)):
         return root, rel, f"package {pkg!r}"
-    if dist is None or pin is None:
+    if dist is None:
         raise ConfigError(src, field, f"refers to package {pkg!r}, which is not installed; expected an installed "
                                       "package (or a file in the bundle folder)")
-    cache = package_cache(dist)
-    if not _is_pinned_file(cache, rel, pin):
+    cache = package_cache(dist)  # stands in for the package: an unpinned path is resolved (and refused) there
+    if pin is not None and not _is_pinned_file(cache, rel, pin):
         if not fetch:
             raise ConfigError(src, field, f"{ref} is not in the policy cache ({cache}); run `{FETCH_HINT}`")
         try:
             fetch_distribution(dist, progress=progress)
         except PolicyFetchError as exc:
             raise ConfigError(src, field, str(exc)) from None
-    return cache, rel, f"the policy cache {str(cache)!r}"
+    return cache, rel, f"package {pkg!r} (the policy cache {str(cache)!r})"
 
 
 def fetch_distribution(dist: PinnedDistribution = HOLOSOMA, *, progress: Callable[[str], None] | None = None,

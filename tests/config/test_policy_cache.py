@@ -99,6 +99,8 @@ def test_references_stay_inside_the_package_or_the_cache(no_package, filled_cach
     src = tmp_path / "bundle.yaml"
     with pytest.raises(ConfigError, match="outside package 'json'"):
         resolve_file("package:json/../os.py", tmp_path, src, "controllers.pi_d.onnx.path")
+    with pytest.raises(ConfigError, match=r"outside package 'holosoma_inference' \(the policy cache"):
+        resolve_file("package:holosoma_inference/../../x.onnx", tmp_path, src, "controllers.pi_d.onnx.path")
     with pytest.raises(ConfigError, match="expected package:<package>/<path"):
         resolve_file("package:json//etc/passwd", tmp_path, src, "controllers.pi_d.onnx.path")
     # a cached file that is a link to somewhere else is refused, even when that file has the right bytes
@@ -109,5 +111,5 @@ def test_references_stay_inside_the_package_or_the_cache(no_package, filled_cach
     link = package_cache(HOLOSOMA) / rel
     link.parent.mkdir(parents=True)
     link.symlink_to(outside)
-    with pytest.raises(ConfigError, match="outside the policy cache"):
+    with pytest.raises(ConfigError, match=r"outside package 'holosoma_inference' \(the policy cache"):
         resolve_file(PAIR[0], tmp_path, src, "controllers.pi_d.onnx.path")
