@@ -3,7 +3,10 @@
 Layout: groups are concatenated in spec order. Inside a group with ``history == 1`` each term occupies
 ``dim * term.history`` contiguous values (its frames oldest first). A group with ``history == H > 1``
 stacks its whole per-step vector H times, ``oldest_first`` ([h_{t-H+1} ... h_t]) or ``newest_first``.
-On :meth:`ObservationBuilder.reset` every history is filled with the current frame.
+On :meth:`ObservationBuilder.reset` every history is filled with the current frame. A group whose
+``window`` is ``motion_past`` / ``motion_future`` stacks reference frames at motion-time offsets instead of
+past ticks: row k is computed from ``ctx.motion_window``'s frame at that offset (filled by the runtime's
+reference reader), so it needs no ring.
 
 All buffers are allocated in ``__init__``; :meth:`build` allocates nothing (histories are doubled rings so
 the window is a contiguous view).
@@ -19,7 +22,7 @@ from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.joints import JointTable
 from bat_deploy.core.snapshot import Stateful
 from bat_deploy.core.spec import ControllerSpec, GroupSpec
-from bat_deploy.observations.context import ControllerState, ObsContext
+from bat_deploy.observations.context import ControllerState, MotionFrame, ObsContext
 from bat_deploy.observations.terms import Compute, get_term
 
 
@@ -67,16 +70,80 @@ class _Term(Stateful):
     out: np.ndarray  # view into the output vector
 
 
+class _RowContext:
+    """What a reference term reads for one row of a motion window: the reference frame at that offset."""
+
+    __slots__ = ("motion",)
+
+    def __init__(self, motion: MotionFrame) -> None:
+        self.motion = motion
+
+
+def window_offsets(g: GroupSpec) -> list[int]:
+    """Motion-frame offsets of a motion-window group's rows, in the group's output order."""
+    offs = list(range(1 - g.history, 1)) if g.window == "motion_past" else list(range(g.history))
+    return offs if g.order == "oldest_first" else offs[::-1]
+
+
+def _apply(t: _Term, ctx: ObsContext, ctl: ControllerState, out: np.ndarray) -> None:
+    """Compute one term into ``out`` with its scale and clip."""
+    t.compute(ctx, ctl, out)
+    if t.scale != 1.0:
+        out *= t.scale
+    if t.clip is not None:
+        np.minimum(out, t.clip, out=out)
+        np.maximum(out, -t.clip, out=out)
+
+
 class _Group(Stateful):
 
-    STATE_FIELDS = ("frame", "ring", "terms")
-    def __init__(self, g: GroupSpec, terms: list[_Term], frame: np.ndarray, out: np.ndarray) -> None:
+    STATE_FIELDS = ("frame", "ring", "terms", "stamp")
+    def __init__(self, g: GroupSpec, terms: list[_Term], frame: np.ndarray, out: np.ndarray, ctx: ObsContext) -> None:
         self.spec = g
         self.terms = terms
         self.frame = frame
         self.out = out
-        self.ring = HistoryRing(g.history, frame.size) if g.history > 1 else None
-        self.out_rows = out.reshape(g.history, frame.size) if g.history > 1 else None
+        motion = g.window != "ticks"
+        self.ring = HistoryRing(g.history, frame.size) if g.history > 1 and not motion else None
+        self.out_rows = out.reshape(g.history, frame.size) if g.history > 1 else out.reshape(1, frame.size)
+        # motion window: (row context, [(term, its slice of the row)]) per row, views made once here; when the
+        # window moves on one frame the rows shift by one (through ``scratch``) and only the newest is computed
+        self.rows: list[tuple[_RowContext, list[tuple[_Term, np.ndarray]]]] = []
+        self.stamp = -1
+        if motion:
+            offsets = window_offsets(g)
+            newest = max(offsets)
+            for k, off in enumerate(offsets):
+                cuts, pos = [], 0
+                for t in terms:
+                    cuts.append((t, self.out_rows[k, pos : pos + t.dim]))
+                    pos += t.dim
+                self.rows.append((_RowContext(ctx.motion_window.frame(off, edge=off == newest)), cuts))
+            self.ascending = g.history == 1 or offsets[1] > offsets[0]
+            self.scratch = np.zeros((g.history - 1, frame.size), dtype=out.dtype)
+            self.newest = self.rows[-1:] if self.ascending else self.rows[:1]
+
+    def compute_rows(self, ctx: ObsContext, ctl: ControllerState) -> None:
+        """Fill a motion window's rows: all of them, or shift by one and compute the newest."""
+        w = ctx.motion_window
+        if w.stamp == self.stamp + 1 and w.advance == 0:
+            self.stamp = w.stamp
+            return
+        if w.stamp == self.stamp + 1 and w.advance == 1 and self.scratch.shape[0] > 0:
+            rows, tmp = self.out_rows, self.scratch
+            if self.ascending:
+                tmp[:] = rows[1:]
+                rows[:-1] = tmp
+            else:
+                tmp[:] = rows[:-1]
+                rows[1:] = tmp
+            todo = self.newest
+        else:
+            todo = self.rows
+        for row_ctx, cuts in todo:
+            for t, out in cuts:
+                _apply(t, row_ctx, ctl, out)  # type: ignore[arg-type]
+        self.stamp = w.stamp
 
 
 class ObservationBuilder(Stateful):
@@ -137,7 +204,7 @@ class ObservationBuilder(Stateful):
                                    tout))
                 fpos += dim
                 opos += dim * hist
-            self.groups.append(_Group(g, terms, frame, gout))
+            self.groups.append(_Group(g, terms, frame, gout, ctx))
             pos += step * g.history
 
     def layout(self) -> list[tuple[str, int, int]]:
@@ -146,7 +213,7 @@ class ObservationBuilder(Stateful):
         rows = []
         for g in self.groups:
             base = int(g.out.__array_interface__["data"][0] - self.out.__array_interface__["data"][0]) // 4
-            if g.ring is not None:
+            if g.ring is not None or g.rows:
                 rows.append((g.spec.name, base, base + g.out.size))
                 continue
             for t in g.terms:
@@ -157,16 +224,16 @@ class ObservationBuilder(Stateful):
     def _compute_frames(self) -> None:
         ctx, ctl = self.ctx, self.ctl
         for g in self.groups:
+            if g.rows:
+                g.compute_rows(ctx, ctl)
+                continue
             for t in g.terms:
-                t.compute(ctx, ctl, t.frame)
-                if t.scale != 1.0:
-                    t.frame *= t.scale
-                if t.clip is not None:
-                    np.minimum(t.frame, t.clip, out=t.frame)
-                    np.maximum(t.frame, -t.clip, out=t.frame)
+                _apply(t, ctx, ctl, t.frame)
 
     def _emit(self, fill: bool) -> None:
         for g in self.groups:
+            if g.rows:
+                continue  # written in place by _compute_frames
             if g.ring is not None:
                 if fill:
                     g.ring.fill(g.frame)
@@ -190,6 +257,8 @@ class ObservationBuilder(Stateful):
 
     def reset(self) -> np.ndarray:
         """Build the current observation and fill every history with it; returns the vector."""
+        for g in self.groups:
+            g.stamp = -2  # motion windows: every row afresh
         self._compute_frames()
         self._emit(fill=True)
         return self.out

@@ -68,8 +68,57 @@ class MotionFrame(Stateful):
     valid: bool = False
 
     def __post_init__(self) -> None:
-        self.joint_pos = np.zeros(self.num_joints)
-        self.joint_vel = np.zeros(self.num_joints)
+        # every array is a view of one buffer laid out as a motion library's frame table
+        # (bat_deploy.config.motions.Motion.table), so a library frame is shown with one copy
+        n = self.num_joints
+        self.data = np.zeros(2 * n + 11)
+        self.data[2 * n : 2 * n + 3] = self.root_pos_w
+        self.data[2 * n + 3 : 2 * n + 7] = self.root_quat_wxyz
+        self.data[2 * n + 7 : 2 * n + 10] = self.root_lin_vel_b
+        self.joint_pos = self.data[:n]
+        self.joint_vel = self.data[n : 2 * n]
+        self.root_pos_w = self.data[2 * n : 2 * n + 3]
+        self.root_quat_wxyz = self.data[2 * n + 3 : 2 * n + 7]
+        self.root_lin_vel_b = self.data[2 * n + 7 : 2 * n + 10]
+
+
+class MotionWindow(Stateful):
+    """Reference frames at motion-time offsets from the frame shown this tick, for the observation groups
+    that stack a motion window (``window: motion_past`` / ``motion_future``).
+
+    Builders register the offsets they read at start-up (:meth:`frame`); the runtime's reference reader
+    fills them once per tick (library frames with the blend, velocities as in the library also while a
+    pose is held) and says how the window moved, so a builder recomputes only what changed.
+
+    Attributes:
+        offsets: Registered offsets (frames at the control rate, negative = past), in registration order.
+        frames: The frame of each offset, same order.
+        edge: True for the offsets some group computes a fresh row from when the window moves on one frame.
+        stamp: Counts the reader's updates (a builder that missed one recomputes every row).
+        advance: How the window moved at the last update: 0 not at all, 1 one frame on with the same blend
+            (every frame at offset o is the previous frame at o + 1), -1 otherwise (every row is recomputed).
+    """
+
+    STATE_FIELDS = ("frames", "stamp", "advance")
+
+    def __init__(self, num_joints: int) -> None:
+        self.num_joints = num_joints
+        self.offsets: list[int] = []
+        self.frames: list[MotionFrame] = []
+        self.edge: list[bool] = []
+        self.stamp = 0
+        self.advance = -1
+
+    def frame(self, offset: int, edge: bool = False) -> MotionFrame:
+        """The frame at ``offset`` frames from the current one (registered on first use; start-up only);
+        ``edge``: the reader fills it even when the window just moves on one frame."""
+        if offset not in self.offsets:
+            self.offsets.append(offset)
+            self.frames.append(MotionFrame(self.num_joints))
+            self.edge.append(False)
+        k = self.offsets.index(offset)
+        self.edge[k] = self.edge[k] or edge
+        return self.frames[k]
 
 
 class ObsContext(Stateful):
@@ -84,14 +133,15 @@ class ObsContext(Stateful):
             kinematics of yaw-z, roll-x, pitch-y), shape (4,).
         command: Velocity command of the task.
         motion: Current reference motion frame of the task.
+        motion_window: Reference frames at other motion-time offsets (motion-window observation groups).
         selection: One-hot of the controller selected at the previous tick (pi_d, pi_c), shape (2,).
         executed_action: The executed (active) controller's previous raw action in 29-DoF space, shape (n,).
         policy_state: Switcher's view of the switching state (dwell fraction, gate open, motion
             progress), shape (3,).
     """
 
-    STATE_FIELDS = ("command", "motion", "executed_action", "policy_state", "projected_gravity", "roll_pitch",
-                    "selection", "torso_quat_wxyz", "_tmp", "_waist")
+    STATE_FIELDS = ("command", "motion", "motion_window", "executed_action", "policy_state", "projected_gravity",
+                    "roll_pitch", "selection", "torso_quat_wxyz", "_tmp", "_waist")
 
     def __init__(self, state: RobotState, joints: JointTable) -> None:
         self.state = state
@@ -103,6 +153,7 @@ class ObsContext(Stateful):
         self._tmp = np.zeros(4)
         self.command = VelocityCommand()
         self.motion = MotionFrame(n)
+        self.motion_window = MotionWindow(n)
         self.selection = np.array([1.0, 0.0])
         self.executed_action = np.zeros(n)
         self.policy_state = np.zeros(3)

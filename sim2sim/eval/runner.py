@@ -3,7 +3,7 @@
 The run is the deployment runtime's own loop (:meth:`bat_deploy.runtime.loop.Runtime.run`), started as in
 the sim2sim demo (elastic band until RUN, the scripted operator presses start and run). After every tick the
 evaluation's hooks fire due pushes and score the switching reward; then the trace is recorded (preallocated
-arrays) and, for the ``oracle`` mode, the sliding-horizon oracle evaluates (its rollouts drive
+arrays) and, for the ``oracle`` and ``oracle_blind`` modes, the sliding-horizon oracle evaluates (its rollouts drive
 :meth:`~bat_deploy.runtime.loop.Runtime.step` themselves). Nothing here re-implements the loop.
 """
 
@@ -20,9 +20,9 @@ from bat_deploy.operators.scripted import ScriptedOperator
 from bat_deploy.runtime.loop import RunConfig, Runtime
 from bat_deploy.switching.switcher import SwitcherConfig
 from sim2sim.eval.modes import make_eval_mode
-from sim2sim.eval.oracle import OracleConfig, SlidingHorizonOracle, smooth_labels
+from sim2sim.eval.oracle import ORACLE_MODES, OracleConfig, SlidingHorizonOracle, oracle_config_for, smooth_labels
 from sim2sim.eval.perturb import PushScheduler, SensorBackend, terrain_mjcf
-from sim2sim.eval.reference import ClipReference, clip_reference
+from sim2sim.eval.reference import ClipReference, reference_clips
 from sim2sim.eval.rewards import RewardConfig, TickReward
 from sim2sim.eval.suite import Sequence
 from sim2sim.mujoco_backend import MujocoBackend
@@ -63,7 +63,8 @@ class Trace:
             "base_lin_vel_b": np.zeros((c, 3), f4), "cmd_vel": np.zeros((c, 3), f4), "vel": np.zeros((c, 3), f4),
             "policy_state": np.zeros((c, 3), f4), "agg": np.zeros(c, f4), "fallen": np.zeros(c, bool),
             "label_raw": np.zeros(c, np.int8), "label": np.zeros(c, np.int8), "p_soft": np.zeros((c, 2), f4),
-            "values": np.full((c, 2), np.nan, f4),
+            "values": np.full((c, 2), np.nan, f4), "motion_q": np.zeros((c, n), f4),
+            "motion_step": np.zeros(c, f4),
         }
 
     def record(self, rt: Any, rw: TickReward, oracle: SlidingHorizonOracle | None) -> None:
@@ -90,6 +91,8 @@ class Trace:
         a["vel"][i] = rw.v
         a["policy_state"][i] = rt.ctx.policy_state
         a["agg"][i] = rt.gate.joint_speed_rms
+        a["motion_q"][i] = rt.ctx.motion.joint_pos
+        a["motion_step"][i] = rt.task_runner.frame
         a["fallen"][i] = rw.fallen
         if oracle is not None:
             a["label_raw"][i] = oracle.raw
@@ -129,31 +132,36 @@ class RunOutput:
 
 
 @lru_cache(maxsize=2)
-def default_assets(bundle_path: str | None = None) -> tuple[Bundle, ClipReference]:
-    """The bundle and its clip reference, loaded once per process."""
+def default_assets(bundle_path: str | None = None) -> tuple[Bundle, dict[str | None, ClipReference]]:
+    """The bundle and its reference tables (motion name -> table, None = the default), loaded once per process."""
     b = load_bundle(bundle_path)
-    return b, clip_reference(b)
+    return b, reference_clips(b)
 
 
 def run_sequence(seq: Sequence, mode_name: str, *, clock: str = "time", bundle_path: str | None = None,
                  oracle_cfg: OracleConfig | None = None, reward_cfg: RewardConfig | None = None,
                  seed: int = 0, slack_s: float = 6.0) -> RunOutput:
     """Run ``seq`` under decision mode ``mode_name``; deterministic for a given sequence, mode and seed."""
-    bundle, clip = default_assets(bundle_path)
+    bundle, clips = default_assets(bundle_path)
+    clip = clips[None]
     mjcf = terrain_mjcf(seq.terrain) if seq.terrain.boxes else None
     be: Any = MujocoBackend(mjcf, elastic_band=ElasticBand(), control_dt_s=bundle.control_dt)
     if seq.sensor.active:
         be = SensorBackend(be, seq.sensor, seed=seed, num_joints=bundle.robot.num_joints)
-    mode = make_eval_mode(mode_name, clip)
-    reward = TickReward(clip, bundle.robot.default_pose, reward_cfg)
+    mode = make_eval_mode(mode_name, clip, clips)
+    reward = TickReward(clip, bundle.robot.default_pose, reward_cfg, clips)
     pushes = PushScheduler(seq.pushes)
-    oracle = SlidingHorizonOracle(oracle_cfg or OracleConfig(), reward, mode) if mode_name == "oracle" else None
+    oracle = None
+    if mode_name in ORACLE_MODES:
+        oracle = SlidingHorizonOracle(oracle_config_for(mode_name, oracle_cfg or OracleConfig()), reward, mode)
     capacity = int((seq.task.duration_s + slack_s + START_S) / bundle.control_dt) + 10
     trace = Trace(capacity, bundle.robot.num_joints)
 
     def hooks(rt: Runtime) -> None:
-        # what the evaluation adds to every tick, main trajectory and oracle rollouts alike
-        pushes.on_tick(rt)
+        # what the evaluation adds to every tick, main trajectory and oracle rollouts alike; a blind oracle's
+        # rollouts fire no push that has not started (one in progress continues in the physics)
+        if oracle is None or not oracle.in_rollout or oracle.cfg.future_pushes:
+            pushes.on_tick(rt)
         if rt.run_t0 is not None:
             reward.step(rt)
 
