@@ -106,9 +106,13 @@ def test_offline_switcher_inputs_equal_what_the_runtime_builds_online(monkeypatc
 # ------------------------------------------------------------------ training pieces on tiny synthetic data
 @pytest.fixture(autouse=True)
 def _one_torch_thread():
-    """Training tests use one CPU thread (as ``python -m export.train --threads 1``): no oversubscription."""
-    import torch
-
+    """Training tests use one CPU thread (as ``python -m export.train --threads 1``): no oversubscription.
+    Without torch (an interpreter with no CPU wheel) the tests that need it skip by themselves."""
+    try:
+        import torch
+    except ImportError:
+        yield
+        return
     n = torch.get_num_threads()
     torch.set_num_threads(1)
     yield
@@ -137,6 +141,7 @@ def _synthetic_sequences(n: int = 6, ticks: int = 320, seed: int = 0) -> list:
 def test_op_vqvae_lstm_and_pi_sw_learn_a_separable_toy_problem_and_export_as_a_switcher(tmp_path) -> None:
     """Op-VQ-VAE's option head and pi_sw reach > 90% on held-back toy data, the LSTM on its tokens > 80%; the
     models export through ``bat-export switcher`` into a bundle whose switcher section loads."""
+    pytest.importorskip("torch")
     from bat_deploy.config.bundle import load_switcher
     from bat_deploy.config.bundle_files import MANIFEST_NAME
     from bat_deploy.core.spec import load_yaml
