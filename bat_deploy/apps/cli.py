@@ -2,11 +2,13 @@
 
     bat-deploy --sim mujoco [--task FILE] [--bundle DIR] [--summary PATH] [--viewer] [--realtime]
     bat-deploy --robot g1 --interface IF [--domain N] [--bundle DIR] [--task FILE]
+    ... [--lowstate-crc off] [--lowcmd-hz 500]   (Unitree's simulators: docs/unitree-tools.md)
     ... [--telemetry] [--commands] [--zenoh-config FILE]   (operator link over zenoh; see bat-monitor)
     bat-deploy check [BUNDLE] [--robot g1] [--interface IF [--domain N]]
     bat-deploy report RUN
     bat-deploy bench [--json PATH]
     bat-deploy send COMMAND [VALUE ...]   (one operator command over zenoh, e.g. estop, start, cmd_vel 0.3 0 0)
+    bat-deploy policies fetch|status      (the default policy pair in the per-user cache)
 
 Bad input (bundle, task, MJCF) is reported as one paragraph naming the file, field and expected value,
 with exit code 2 and nothing moved.
@@ -20,15 +22,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from bat_deploy.apps.pairing import add_lowstate_crc_option, add_pairing_options, refuse_outside_robot
 from bat_deploy.core.errors import BatDeployError, ConfigError
 from bat_deploy.switching.modes import LEARNED_MODES, MODE_NAMES
 
-SUBCOMMANDS = ("check", "report", "bench", "send")
+SUBCOMMANDS = ("check", "report", "bench", "send", "policies")
 
 
 def _run_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="bat-deploy", description=__doc__.split("\n\n")[0].replace("``", ""),
-                                epilog="Sub-commands: check, report, bench, send (bat-deploy SUBCOMMAND --help).")
+                                epilog="Sub-commands: check, report, bench, send, policies (bat-deploy SUBCOMMAND "
+                                       "--help).")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--sim", choices=["mujoco"], help="run against the in-process MuJoCo simulator")
     where.add_argument("--robot", choices=["g1"], help="run on a Unitree G1 over DDS")
@@ -59,6 +63,7 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain", type=int, default=None, help="robot: DDS domain (default 0; 1 on lo)")
     p.add_argument("--release-sport-mode", action="store_true",
                    help="robot: release Unitree's built-in controller via motion_switcher before starting")
+    add_pairing_options(p)  # --lowstate-crc, --lowcmd-hz: for Unitree's simulators (docs/unitree-tools.md)
     p.add_argument("--telemetry", action="store_true",
                    help="zenoh operator link: telemetry, status, and the e-stop command (127.0.0.1 only unless "
                         "--zenoh-config)")
@@ -150,6 +155,7 @@ def run_main(args: argparse.Namespace) -> int:
     from bat_deploy.runtime.session import SessionOptions, run_session
     from bat_deploy.switching.modes import default_mode_name, make_mode
 
+    refuse_outside_robot(args)
     if args.foxglove:  # checked before anything slow
         from bat_deploy.io.foxglove.sink import check_listen_host
 
@@ -225,12 +231,17 @@ def _subcommand(name: str, argv: list[str]) -> int:
         from bat_deploy.apps.send import main_send
 
         return main_send(argv)
+    if name == "policies":
+        from bat_deploy.apps.policies import main_policies
+
+        return main_policies(argv)
     p = argparse.ArgumentParser(prog="bat-deploy check", description="Validate a bundle without moving anything.")
     p.add_argument("bundle", nargs="?", type=Path, help="bundle folder (default: the holosoma pair)")
     p.add_argument("--robot", choices=["g1"], help="also require everything to be available on the real robot")
     p.add_argument("--interface", help="also check the G1 link on this NIC (lowstate rate, CRC, mode_machine, "
                                        "joints, IMU, remote; nothing is published); lo for bat-sim")
     p.add_argument("--domain", type=int, default=None, help="DDS domain of the link check (default 0; 1 on lo)")
+    add_lowstate_crc_option(p)
     a = p.parse_args(argv)
     try:
         from bat_deploy.apps.check import check_main
@@ -241,7 +252,7 @@ def _subcommand(name: str, argv: list[str]) -> int:
         print(f"bundle {b.name}: OK ({', '.join(b.controllers)})")
         return 0
     return check_main(str(a.bundle) if a.bundle else None, a.robot or ("g1" if a.interface else None),
-                      interface=a.interface, domain=a.domain)
+                      interface=a.interface, domain=a.domain, lowstate_crc=a.lowstate_crc == "on")
 
 
 if __name__ == "__main__":

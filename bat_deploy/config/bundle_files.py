@@ -1,15 +1,16 @@
 """Files a bundle manifest names: where a reference resolves, and its SHA-256.
 
-A reference is relative to the bundle folder, or ``package:<pkg>/<path>`` inside an installed package.
+A reference is relative to the bundle folder, or ``package:<pkg>/<path>`` inside an installed package or,
+for the pinned default pair, the per-user policy cache (:mod:`bat_deploy.config.policy_cache`).
 """
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
 from pathlib import Path
 from typing import Any
 
+from bat_deploy.config.policy_cache import package_root
+from bat_deploy.config.policy_cache import sha256_file as sha256_of
 from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.spec import load_yaml
 
@@ -19,29 +20,14 @@ DEFAULT_MANIFEST = Path(__file__).resolve().parents[1] / "data" / "default_bundl
 """The embedded default bundle (the public G1 policy pair)."""
 
 
-def sha256_of(path: Path) -> str:
-    """Hex SHA-256 of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def resolve_file(ref: str, base: Path, src: Path, field: str) -> Path:
     """Resolve a manifest file reference: relative to the bundle folder or ``package:<pkg>/<path>``. After
     resolving links the file must lie inside the bundle folder (or the package): no absolute paths, no
     ``..`` or symlink leading outside."""
     if not isinstance(ref, str) or not ref or "\0" in ref:
         raise ConfigError(src, field, f"is {ref!r}; expected a file name")
-    if ref.startswith("package:"):
-        pkg, _, rel = ref.removeprefix("package:").partition("/")
-        spec = importlib.util.find_spec(pkg) if pkg.isidentifier() else None
-        if spec is None or not spec.submodule_search_locations:
-            raise ConfigError(src, field, f"refers to package {pkg!r}, which is not installed; install it "
-                                          f"(for the default pair: pip install 'bat-deploy[policies]')")
-        root = Path(next(iter(spec.submodule_search_locations)))
-        where = f"package {pkg!r}"
+    if ref.startswith("package:"):  # an installed package, or the per-user policy cache (fetched on first use)
+        root, rel, where = package_root(ref, src, field)
     else:
         if Path(ref).is_absolute():
             raise ConfigError(src, field, f"is the absolute path {ref!r}; expected a path relative to the bundle "

@@ -1,8 +1,11 @@
 # yaml-language-server: $schema=../../docs/schemas/bundle.schema.json
 schema: bat-deploy/bundle@1
-# The default controller pair: real public G1 policies from the PyPI package holosoma-inference,
-# loaded from its installed files (never copied into this repo). `bat-export default-bundle --out DIR`
-# writes a self-contained copy of this bundle (ONNX files included) to take to the robot PC.
+# The default controller pair: real public G1 policies from the PyPI package holosoma-inference 0.1.3,
+# loaded from an installed holosoma-inference or from the per-user policy cache that
+# `bat-deploy policies fetch` (or the first run) fills from the wheel, without its dependencies; never
+# copied into this repo. Each file is checked against its SHA-256 below.
+# `bat-export default-bundle --out DIR` writes a self-contained copy of this bundle (ONNX files included)
+# to take to the robot PC.
 name: holosoma-default
 robot: g1_29dof
 control_dt: 0.02

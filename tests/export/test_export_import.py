@@ -16,8 +16,6 @@ from bat_deploy.config.bundle_files import DEFAULT_MANIFEST, MANIFEST_NAME, reso
 from export.cli import main as bat_export
 from robot_configs import G1_29DOF
 
-pytest.importorskip("holosoma_inference")
-
 
 def upstream(slot: str) -> Path:
     m = yaml.safe_load(DEFAULT_MANIFEST.read_text())
