@@ -21,7 +21,11 @@ arrows left stick; for unattended runs ``--remote-script "start@2,A@5"`` presses
 (see :func:`bat_deploy.backends.dds.remote.parse_keys`; chords as ``L1+R1``) at simulated seconds for 0.2 s, and
 ``ly=0.5@8+3`` holds a stick (lx, ly, rx, ry) at a value from 8 s for 3 s.
 Faults for tests: ``--fault-script "silence@8+1,badcrc@9+0.2,mode_machine@10=6"`` (stop publishing, corrupt
-CRCs, change ``mode_machine`` at simulated seconds; ``+D`` duration in s, default to the end).
+CRCs, change ``mode_machine`` at simulated seconds; ``+D`` duration in s, default to the end); also
+``crcrate@T`` (9 of every 10 samples with a bad CRC, never 10 in a row), ``tickback@T`` (the tick jumps back
+by 1 s), ``tickfreeze@T`` (the tick stops advancing), ``nan_q@T``, ``nan_acc@T``, ``nan_tau@T`` (NaN in the
+left knee's reading, the accelerometer, the left knee's torque estimate) and ``q50@T`` (the left knee reads
+50 rad).
 
 Timing contract: one loop on absolute wall-clock deadlines (``time.sleep``, no spinning, so the
 controller keeps the CPU); per physics step it takes the newest lowcmd (raw bytes, ~1 us when there is
@@ -117,9 +121,14 @@ def parse_stick_script(spec: str, field: str = "--remote-script") -> list[StickH
     return holds
 
 
+FAULT_KINDS = ("silence", "badcrc", "mode_machine", "crcrate", "tickback", "tickfreeze", "nan_q", "nan_acc",
+               "nan_tau", "q50")
+"""Scripted wire faults (see the module docstring)."""
+
+
 @dataclass(frozen=True)
 class WireFault:
-    """A scripted fault on the wire: ``kind`` in silence/badcrc/mode_machine, from ``at_s`` for
+    """A scripted fault on the wire: ``kind`` in :data:`FAULT_KINDS`, from ``at_s`` for
     ``duration_s`` (inf: to the end) of simulated time; ``value`` for mode_machine."""
 
     kind: str
@@ -132,7 +141,7 @@ class WireFault:
         return self.at_s <= t < self.at_s + self.duration_s
 
 
-_FAULT = re.compile(r"^(silence|badcrc|mode_machine)@([0-9.]+)(?:\+([0-9.]+))?(?:=(\d+))?$")
+_FAULT = re.compile(rf"^({'|'.join(FAULT_KINDS)})@([0-9.]+)(?:\+([0-9.]+))?(?:=(\d+))?$")
 
 
 def parse_fault_script(spec: str, field: str = "--fault-script") -> list[WireFault]:
@@ -142,8 +151,8 @@ def parse_fault_script(spec: str, field: str = "--fault-script") -> list[WireFau
         m = _FAULT.match(item)
         if m is None or (m.group(1) == "mode_machine") != (m.group(4) is not None):
             raise ConfigError("command line", field,
-                              "expected silence@T[+D], badcrc@T[+D] or mode_machine@T[+D]=VALUE, "
-                              f"got {item!r}")
+                              f"expected KIND@T[+D] with KIND one of {', '.join(FAULT_KINDS)} (mode_machine@T[+D]="
+                              f"VALUE), got {item!r}")
         faults.append(WireFault(m.group(1), float(m.group(2)),
                                 float(m.group(3)) if m.group(3) else math.inf, int(m.group(4) or 0)))
     return faults
@@ -213,6 +222,7 @@ class DdsSimulator:
         self._dec = LowCmdDecoder()
         n = table.num_joints
         self._slots = np.asarray(table.motor_index, dtype=np.intp)
+        self._knee = table.index("left_knee_joint")
         self._state = RobotState(n)
         self._cmd = RobotCommand(n)
         self._enabled = np.zeros(n, dtype=bool)
@@ -295,15 +305,27 @@ class DdsSimulator:
 
     def _publish(self, t: float) -> None:
         mode_machine, corrupt = self.mode_machine, False
-        for f in self.faults:
-            if f.active(t):
-                if f.kind == "silence":
-                    return
-                corrupt |= f.kind == "badcrc"
-                if f.kind == "mode_machine":
-                    mode_machine = f.value
         st, enc, s = self._state, self._enc, self._slots
         self.physics.fill_state(st)
+        tick = round(t * 1000.0)
+        for f in self.faults:
+            if f.active(t):
+                k = f.kind
+                if k == "silence":
+                    return
+                corrupt |= k == "badcrc" or (k == "crcrate" and self.counters.published % 10 != 9)
+                if k == "mode_machine":
+                    mode_machine = f.value
+                elif k == "tickback":
+                    tick -= 1000
+                elif k == "tickfreeze":
+                    tick = round(f.at_s * 1000.0)
+                elif k in ("nan_q", "q50"):
+                    st.q[self._knee] = np.nan if k == "nan_q" else 50.0
+                elif k == "nan_acc":
+                    st.acc[2] = np.nan
+                elif k == "nan_tau":
+                    st.tau_est[self._knee] = np.nan
         enc.q[s], enc.dq[s], enc.tau_est[s] = st.q, st.dq, st.tau_est
         enc.quat_wxyz[:], enc.gyro[:], enc.acc[:] = st.imu_quat_wxyz, st.gyro, st.acc
         w, x, y, z = st.imu_quat_wxyz
@@ -323,13 +345,13 @@ class DdsSimulator:
                 self.release_band("A pressed: the policy takes over")
             self._keys_sent = keys
             self._sticks_sent[:] = self._sticks
-        wire = enc.encode(round(t * 1000.0), mode_machine)
+        wire = enc.encode(tick, mode_machine)
         if corrupt:
             wire[-1] ^= 0xFF
         self._state_writer.write(wire)
+        self.counters.published += 1
         if corrupt:
             wire[-1] ^= 0xFF
-        self.counters.published += 1
 
     def step(self) -> None:
         """One physics step: newest command in, physics, lowstate out when due."""

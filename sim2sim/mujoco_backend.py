@@ -132,6 +132,7 @@ class MujocoBackend(Stateful):
         self.faults = Faults()
         self.overruns = 0
         self.fault = ""
+        self.latched = ""  # the in-process simulator has no link that could be taken over
         self._want_viewer = viewer
         self._viewer: Any = None
         self._base_height = base_height_m

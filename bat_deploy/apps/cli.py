@@ -10,6 +10,12 @@
 
 Bad input (bundle, task, MJCF) is reported as one paragraph naming the file, field and expected value,
 with exit code 2 and nothing moved.
+
+On the robot a run never ends by itself: after the task the stable controller keeps standing (the sticks
+steer) and a DAMP is held until the operator exits (a second *select*, Ctrl-C, SIGTERM); ``--max-s`` counts
+from RUN. Exit status: 0 success, 1 a failed run (or a refused start), 2 bad input; a run ended by a signal
+exits 128 + its number (SIGHUP 129, SIGINT 130, SIGTERM 143) after the robot was damped, the summary written
+and the record closed.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from bat_deploy.core.errors import BatDeployError
+from bat_deploy.runtime.signals import StopSignal, stop_on_signals
 
 SUBCOMMANDS = ("check", "report", "bench", "send")
 
@@ -49,7 +56,8 @@ def _run_parser() -> argparse.ArgumentParser:
                    help="simulation: wait for an operator's start and run (keys s/a, zenoh with --commands) "
                         "instead of starting from the command line - to rehearse the robot procedure")
     p.add_argument("--realtime", action="store_true", help="pace the simulation at wall-clock speed")
-    p.add_argument("--max-s", type=float, help="hard limit on the run length (s)")
+    p.add_argument("--max-s", type=float, help="hard limit on the run, counted from RUN (s; default: none on the "
+                                               "robot, the task's length + 30 s in simulation)")
     p.add_argument("--interface", default=None, help="robot: network interface of the G1 link (e.g. eth0; lo "
                                                      "for the DDS simulator)")
     p.add_argument("--domain", type=int, default=None, help="robot: DDS domain (default 0; 1 on lo)")
@@ -120,6 +128,7 @@ def run_main(args: argparse.Namespace) -> int:
     from bat_deploy.operators.stack import OperatorOptions, OperatorStack
     from bat_deploy.runtime.loop import RunConfig
     from bat_deploy.runtime.session import SessionOptions, run_session
+    from bat_deploy.runtime.signals import signals_deferred
     from bat_deploy.switching.modes import make_mode
 
     bundle = load_bundle(args.bundle)
@@ -138,8 +147,16 @@ def run_main(args: argparse.Namespace) -> int:
         mode = make_mode(args.mode)
     except ValueError as exc:
         raise BatDeployError(str(exc)) from None
+    if args.max_s is not None and not args.max_s > 0:
+        raise BatDeployError(f"--max-s is {args.max_s:g}; expected a positive number of seconds")
     opts = SessionOptions(run_root=args.runs, label=args.sim or args.robot, record=not args.no_record,
                           progress=not args.quiet, summary_path=args.summary, max_s=args.max_s)
+    hold = bool(args.robot)  # the robot never drops by itself; unattended simulation ends after its task
+    if hold:
+        limit = (f"{args.max_s:g} s after RUN" if args.max_s is not None else
+                 "none (the run ends when the operator exits: select in DAMP, Ctrl-C or SIGTERM)")
+        print(f"bat-deploy: time limit: {limit}; after the task the robot keeps standing until stopped",
+              file=sys.stderr)
     op_opts = OperatorOptions(telemetry=args.telemetry, commands=args.commands, zenoh_config=args.zenoh_config,
                               endpoint=args.zenoh_endpoint, tick_decimation=args.tick_decimation,
                               keyboard=not args.no_keyboard)
@@ -156,10 +173,11 @@ def run_main(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"bat-deploy: operators: {stack.describe()}", file=sys.stderr)
         summary = run_session(backend, bundle, task, [*operators, stack], opts, mode=mode, extra_sinks=stack.sinks,
-                              config=RunConfig(parallel_inference=args.parallel_inference),
+                              config=RunConfig(parallel_inference=args.parallel_inference, hold=hold),
                               mjcf_path=str(args.mjcf) if args.mjcf else None, tasks=selectable)
     finally:
-        stack.close()
+        with signals_deferred():
+            stack.close()
     _print_summary(summary)
     return 0 if summary["success"] else 1
 
@@ -171,10 +189,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if argv and argv[0] in SUBCOMMANDS:
             return _subcommand(argv[0], argv[1:])
         args = _run_parser().parse_args(argv)
-        return run_main(args)
+        with stop_on_signals():
+            return run_main(args)
     except BatDeployError as exc:
         print(f"bat-deploy: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except StopSignal as sig:
+        print(f"bat-deploy: {sig.name}: the robot was damped, the summary written and the record closed",
+              file=sys.stderr)
+        return sig.exit_code
     except KeyboardInterrupt:
         print("bat-deploy: interrupted; the robot was damped and the record closed", file=sys.stderr)
         return 130

@@ -35,12 +35,16 @@ class RobotBackend(Protocol):
         clock: The backend's clock.
         realtime: True when the clock is wall time (the loop must never block on I/O).
         fault: Why the latest ``read`` returned False ("" after a fresh read).
+        latched: Name of a latched link fault (a ``Fault`` label such as ``other_lowcmd_writer``) once the
+            link itself can no longer be trusted (then every ``read`` returns False and the runtime damps at
+            once, naming it); "" otherwise.
     """
 
     name: str
     clock: Clock
     realtime: bool
     fault: str
+    latched: str
 
     def connect(self) -> None:
         """Open the link (DDS participant, MuJoCo model); afterwards ``read`` works. Never moves."""

@@ -54,6 +54,11 @@ class Fault(IntEnum):
     FALL_DETECTED = 10
     INFERENCE_ERROR = 11
     JOINT_SPEED_EXCESSIVE = 12
+    OTHER_LOWCMD_WRITER = 13
+    OTHER_LOWSTATE_SOURCE = 14
+    ROBOT_TICK_FROZEN = 15
+    BAD_CRC_RATE = 16
+    LOOP_STALLED = 17
 
     @property
     def label(self) -> str:

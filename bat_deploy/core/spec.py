@@ -111,6 +111,8 @@ class ControllerSpec:
         action: Action decoding (None for a switcher, whose output is logits).
         phase_period_s: Gait-phase period (s) for the phase terms (velocity controllers).
         source: File the spec was read from (for error messages).
+        control_dt_s: Control period the policy was trained at (s), or None when the spec does not say;
+            the runtime refuses to run it at another period (it would see other dynamics).
     """
 
     name: str
@@ -121,6 +123,7 @@ class ControllerSpec:
     action: ActionSpec | None
     phase_period_s: float = 1.0
     source: str = "<spec>"
+    control_dt_s: float | None = None
 
     @property
     def obs_input(self) -> InputSpec:
@@ -253,9 +256,15 @@ def parse_controller_spec(d: Any, src: str | Path = "<spec>") -> ControllerSpec:
     phase = _num(d.get("phase_period_s", 1.0), src, "phase_period_s")
     if phase <= 0:
         raise ConfigError(src, "phase_period_s", f"is {phase}; expected a positive gait period in seconds")
+    trained_dt = d.get("control_dt_s")
+    if trained_dt is not None:
+        trained_dt = _num(trained_dt, src, "control_dt_s")
+        if not 0.001 <= trained_dt <= 0.1:
+            raise ConfigError(src, "control_dt_s", f"is {trained_dt}; expected the training control period in "
+                              "seconds (0.02 = 50 Hz)")
     if reference == "switcher" and d.get("action") is None:
         return ControllerSpec(name=name, reference=reference, inputs=tuple(inputs), outputs=outputs, groups=groups,
-                              action=None, phase_period_s=phase, source=src)
+                              action=None, phase_period_s=phase, source=src, control_dt_s=trained_dt)
     act = _req(d, "action", src, "", dict)
     output = _req(act, "output", src, "action", str)
     if output not in outputs:
@@ -286,7 +295,7 @@ def parse_controller_spec(d: Any, src: str | Path = "<spec>") -> ControllerSpec:
     return ControllerSpec(name=name, reference=reference, inputs=tuple(inputs), outputs=outputs, groups=groups,
                           action=ActionSpec(output=output, dim=dim, joints=joints, scale=scale, clip=clip,
                                             offset=offset),
-                          phase_period_s=phase, source=src)
+                          phase_period_s=phase, source=src, control_dt_s=trained_dt)
 
 
 def load_yaml(path: str | Path) -> Any:

@@ -98,11 +98,13 @@ class RobotState(Stateful):
         self.tau_est = np.zeros(self.num_joints)
 
     def is_finite(self) -> bool:
-        """True when every measured field is finite (checked every tick before use). Sums instead of
+        """True when every measured field the loop reads is finite (checked every tick before use): q, dq,
+        tau_est, the IMU quaternion, gyro and accelerometer. The remote's sticks are not checked here: a
+        non-finite stick reads as centred (``bat_deploy.operators.remote``). Sums instead of
         ``np.isfinite(...).all()`` so no temporary array is made: a NaN or inf anywhere makes the sum
         non-finite (and so would values near 1e308, which no joint or IMU reading can be)."""
-        return math.isfinite(float(self.q.sum()) + float(self.dq.sum()) + float(self.imu_quat_wxyz.sum())
-                             + float(self.gyro.sum()))
+        return math.isfinite(float(self.q.sum()) + float(self.dq.sum()) + float(self.tau_est.sum())
+                             + float(self.imu_quat_wxyz.sum()) + float(self.gyro.sum()) + float(self.acc.sum()))
 
 
 @dataclass
@@ -131,6 +133,7 @@ class RobotCommand(Stateful):
 
     def __post_init__(self) -> None:
         n = self.num_joints
+        self._finite = np.zeros(n, dtype=bool)
         self.q_target = np.zeros(n)
         self.dq_target = np.zeros(n)
         self.kp = np.zeros(n)
@@ -146,10 +149,16 @@ class RobotCommand(Stateful):
         self.dq_target.fill(0.0)
 
     def set_damping(self, kd: float, q_now: np.ndarray) -> None:
-        """Damped stop: kp = 0, kd = ``kd`` (Nm s/rad), targets at the current position."""
+        """Damped stop: kp = 0, kd = ``kd`` (Nm s/rad), targets at the current position. A joint whose
+        reading is not finite keeps its previous (finite) target: no command ever carries a NaN, even after
+        a NaN reading (with kp = 0 the target exerts no torque). No allocation."""
         self.enable = True
         self.kp.fill(0.0)
         self.kd.fill(kd)
         self.tau_ff.fill(0.0)
         self.dq_target.fill(0.0)
-        np.copyto(self.q_target, q_now)
+        np.isfinite(self.q_target, out=self._finite)
+        np.logical_not(self._finite, out=self._finite)
+        np.copyto(self.q_target, 0.0, where=self._finite)  # only if a target was never finite
+        np.isfinite(q_now, out=self._finite)
+        np.copyto(self.q_target, q_now, where=self._finite)

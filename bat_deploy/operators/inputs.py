@@ -9,8 +9,9 @@ cost does not depend on how many messages arrived (a flood just overwrites the s
 Semantics of the polled :class:`OperatorRequest`:
 
 * ``start``/``run``/``stop``/``reset`` are True for exactly one poll after the press;
-* ``estop`` is *latched*: True from the first poll after any e-stop until a ``reset`` that arrives in a later
-  poll than the e-stop (an e-stop and a reset in the same poll window -> the e-stop wins, reset ignored);
+* ``estop`` is *latched*: True from the first poll after any e-stop until a ``reset`` from a local source
+  (keyboard; not the network) that arrives in a later poll than the e-stop (an e-stop and a reset in the
+  same poll window -> the e-stop wins, reset ignored); a network reset is passed on with ``reset_network``;
   a reset only clears this latch and never implies start or run (the state machine decides what follows);
 * ``cmd_vel`` is the most recently set non-zero velocity of any source that is still fresh (each source has
   its own timeout, None = held until changed), else zero;
@@ -31,7 +32,7 @@ from typing import ClassVar, TextIO
 
 import numpy as np
 
-from bat_deploy.operators.request import OperatorRequest
+from bat_deploy.operators.request import OperatorRequest, clamped_cmd_vel
 
 EDGE_COMMANDS: tuple[str, ...] = ("start", "run", "stop", "reset")
 """One-shot commands; ``estop`` is separate because it latches."""
@@ -44,10 +45,13 @@ class InputSource:
         name: Source name ("zenoh", "keyboard", "remote"), reported with e-stops.
         clock: Monotonic clock (s) used to stamp velocity commands.
         cmd_vel_timeout_s: Velocity older than this reads as zero; None = held until changed.
+        network: The source is reached over the network (zenoh): its reset may not clear an e-stop.
     """
 
-    def __init__(self, name: str, clock: Callable[[], float], cmd_vel_timeout_s: float | None) -> None:
+    def __init__(self, name: str, clock: Callable[[], float], cmd_vel_timeout_s: float | None,
+                 network: bool = False) -> None:
         self.name = name
+        self.network = network
         self.clock = clock
         self.cmd_vel_timeout_s = cmd_vel_timeout_s
         self.edge_counts = [0] * len(EDGE_COMMANDS)
@@ -104,11 +108,12 @@ class OperatorInputs:
         self._latched = False
         self._request = OperatorRequest()
 
-    def source(self, name: str, cmd_vel_timeout_s: float | None = 0.5) -> InputSource:
-        """Register a new source (start-up only, not while the loop polls)."""
+    def source(self, name: str, cmd_vel_timeout_s: float | None = 0.5, network: bool = False) -> InputSource:
+        """Register a new source (start-up only, not while the loop polls); ``network``: see
+        :class:`InputSource`."""
         if any(s.name == name for s in self._sources):
             raise ValueError(f"operator input source {name!r} already registered")
-        src = InputSource(name, self.clock, cmd_vel_timeout_s)
+        src = InputSource(name, self.clock, cmd_vel_timeout_s, network)
         self._sources.append(src)
         self._seen_edges.append(list(src.edge_counts))
         self._seen_estop.append(src.estop_count)
@@ -142,7 +147,7 @@ class OperatorInputs:
         best_stamp = -np.inf
         best_vel = (0.0, 0.0, 0.0)
         task_stamp = -np.inf
-        reset = False
+        reset = local_reset = False
         for i, src in enumerate(self._sources):
             n = src.estop_count
             if n != self._seen_estop[i]:
@@ -159,6 +164,7 @@ class OperatorInputs:
                 req.stop = True
             if counts[3] != seen[3]:
                 reset = True
+                local_reset |= not src.network
             seen[:] = counts
             vel, stamp, timeout = src.cmd_vel, src.cmd_vel_stamp, src.cmd_vel_timeout_s
             fresh = timeout is None or now - stamp <= timeout
@@ -171,8 +177,10 @@ class OperatorInputs:
         if req.estop_new:
             self._latched = True
         elif reset:
-            self._latched = False
+            if local_reset:  # an e-stop is cleared at the robot only, never over the network
+                self._latched = False
             req.reset = True
+        req.reset_network = reset and not local_reset
         req.estop = self._latched
         req.cmd_vel[0], req.cmd_vel[1], req.cmd_vel[2] = best_vel
         req.cmd_vel_active = bool(best_vel[0] or best_vel[1] or best_vel[2])
@@ -183,7 +191,9 @@ class OperatorInputs:
             out.estop |= req.estop
             if req.estop and not out.estop_source:
                 out.estop_source = req.estop_source
-            out.reset |= req.reset
+            if req.reset:
+                out.reset_network = req.reset_network and (out.reset_network or not out.reset)
+                out.reset = True
             if req.cmd_vel_active and not out.cmd_vel_active:  # a source polled earlier (the remote) wins
                 out.cmd_vel[:] = req.cmd_vel
                 out.cmd_vel_active = True
@@ -308,10 +318,11 @@ class KeyboardControl:
             src.press(self._EDGES[key])
             return
         vx, vy, wz = src.cmd_vel
-        if key in ("up", "down"):
-            src.set_cmd_vel(round(vx + (self.vx_step if key == "up" else -self.vx_step), 6), vy, wz)
+        if key in ("up", "down"):  # steps stop at the operator velocity limits
+            src.set_cmd_vel(*clamped_cmd_vel(round(vx + (self.vx_step if key == "up" else -self.vx_step), 6), vy, wz))
         elif key in ("left", "right"):
-            src.set_cmd_vel(vx, vy, round(wz + (self.yaw_step if key == "left" else -self.yaw_step), 6))
+            wz = round(wz + (self.yaw_step if key == "left" else -self.yaw_step), 6)
+            src.set_cmd_vel(*clamped_cmd_vel(vx, vy, wz))
         elif key == "x":
             src.set_cmd_vel(0.0, 0.0, 0.0)
         elif key.isdigit() and 1 <= int(key) <= len(self.tasks):

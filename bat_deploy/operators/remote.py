@@ -7,7 +7,10 @@ input         buttons     meaning
 ============  ==========  ============================================================================
 ``start``     start       PASSIVE -> RAMP (interpolate to the default pose)
 ``run``       A           HOLD -> RUN (policies take over)
-``stop``      select      controlled stop: DAMP, then exit
+``stop``      select      controlled stop: DAMP (held, damping commands keep going out); a second
+                          select (in DAMP or PASSIVE) exits the runtime
+``reset``     B           DAMP -> PASSIVE (zero torque); never restarts motion. The remote and the
+                          runtime's terminal are the only places that can clear an e-stop
 ``estop``     L1 + R1     latched emergency damping; both shoulder buttons together, so one stray
                           thumb cannot trigger it, and it is not one of Unitree's own chords
                           (L2+R2 is the robot's debug/damping mode, L2+B/L2+A are sport-mode chords)
@@ -33,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bat_deploy.core.state import RobotState
-from bat_deploy.operators.request import OperatorRequest
+from bat_deploy.operators.request import CMD_VEL_LIMITS, OperatorRequest
 
 
 class Key(enum.IntFlag):
@@ -60,6 +63,7 @@ class Key(enum.IntFlag):
 START_KEYS = int(Key.START)
 RUN_KEYS = int(Key.A)
 STOP_KEYS = int(Key.SELECT)
+RESET_KEYS = int(Key.B)
 ESTOP_KEYS = int(Key.L1 | Key.R1)
 """The e-stop chord: every one of these bits held."""
 
@@ -90,13 +94,13 @@ def held(keys: int, chord: int) -> bool:
 class RemoteEdges:
     """Rising edges of the operator inputs, updated once per tick from the key mask.
 
-    After :meth:`update`, the attributes ``start``, ``run``, ``stop`` and ``estop`` are True only on the
-    tick their chord becomes fully held. ``estop`` wins: while it fires, the others are False.
+    After :meth:`update`, the attributes ``start``, ``run``, ``stop``, ``reset`` and ``estop`` are True only
+    on the tick their chord becomes fully held. ``estop`` wins: while it fires, the others are False.
     """
 
     def __init__(self) -> None:
         self._prev = 0
-        self.start = self.run = self.stop = self.estop = False
+        self.start = self.run = self.stop = self.reset = self.estop = False
 
     def update(self, keys: int) -> None:
         """Feed this tick's key mask."""
@@ -110,6 +114,7 @@ class RemoteEdges:
         self.start = edge(START_KEYS) and not busy
         self.run = edge(RUN_KEYS) and not busy
         self.stop = edge(STOP_KEYS) and not busy
+        self.reset = edge(RESET_KEYS) and not busy
 
 
 @dataclass(frozen=True)
@@ -123,16 +128,17 @@ class StickMapping:
         dead_band: Stick deflection (of 1) below which an axis reads zero.
     """
 
-    vx_max: float = 0.6
-    vy_max: float = 0.3
-    yaw_max: float = 0.6
+    vx_max: float = CMD_VEL_LIMITS[0]
+    vy_max: float = CMD_VEL_LIMITS[1]
+    yaw_max: float = CMD_VEL_LIMITS[2]
     dead_band: float = 0.1
 
 
 class RemoteOperator:
     """The wireless remote as an operator source of the runtime loop (``OperatorSource`` protocol):
     each tick, the key mask in ``state.remote.keys`` (decoded from lowstate) is turned into rising edges
-    and OR-ed into the request: start -> ``start``, A -> ``run``, select -> ``stop``, L1+R1 -> ``estop``.
+    and OR-ed into the request: start -> ``start``, A -> ``run``, select -> ``stop``, B -> ``reset`` (a local
+    reset: it may clear an e-stop), L1+R1 -> ``estop``.
     A stale state keeps the old mask, so no new edges appear from it. Deflected sticks set the request's
     velocity (see :class:`StickMapping`); the remote is polled before keyboard and network, so the
     operator holding it wins.
@@ -154,6 +160,9 @@ class RemoteOperator:
         req.start |= e.start
         req.run |= e.run
         req.stop |= e.stop
+        if e.reset:
+            req.reset = True
+            req.reset_network = False  # the operator at the robot
         if e.estop:
             req.estop = True
             req.estop_source = req.estop_source or "remote"
@@ -181,5 +190,5 @@ def _axis(value: float, dead_band: float) -> float:
     return (abs(v) - dead_band) / (1.0 - dead_band) * (1.0 if v > 0 else -1.0)
 
 
-__all__ = ["ESTOP_KEYS", "RUN_KEYS", "START_KEYS", "STOP_KEYS", "Key", "RemoteEdges", "RemoteOperator", "StickMapping",
-           "held", "parse_keys"]
+__all__ = ["ESTOP_KEYS", "RESET_KEYS", "RUN_KEYS", "START_KEYS", "STOP_KEYS", "Key", "RemoteEdges", "RemoteOperator",
+           "StickMapping", "held", "parse_keys"]

@@ -17,10 +17,19 @@ tick, in order:
 to it); missed deadlines are skipped and counted. :meth:`Runtime.run` is connect + (step, wait) until the
 run ends + close. Nothing in 1-6 allocates, blocks on the network or waits on a sink. Every stage is timed
 (``TickRecord['stage_us']``).
+
+Lifetime (:class:`RunConfig`): unattended simulation ends ``end_after_task_s`` after the task and
+``end_after_damp_s`` after DAMP. On the robot (``hold=True``) nothing ends by itself: after the task the
+stable controller keeps standing (stand command; the sticks still steer) and DAMP is held, damping commands
+going out every tick, until the operator exits (*stop* in DAMP or PASSIVE: a second *select*), Ctrl-C or
+a termination signal (``bat_deploy.runtime.signals``). ``max_s`` counts from the first RUN. Every way out
+of :meth:`Runtime.run` other than a settled DAMP (a signal, an exception anywhere in the loop or in a
+sink) first writes a damping command, then tells the sinks (an ``exit`` event), then closes.
 """
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -33,13 +42,15 @@ from bat_deploy.config.bundle import Bundle
 from bat_deploy.config.tasks import Task
 from bat_deploy.core.backend import RobotBackend
 from bat_deploy.core.enums import SLOTS, Mode, Slot
+from bat_deploy.core.errors import ConfigError
 from bat_deploy.core.snapshot import Stateful
 from bat_deploy.core.state import RobotCommand, RobotState
 from bat_deploy.core.tick_record import STAGES, RunSink, new_tick_record
 from bat_deploy.observations.context import ObsContext
-from bat_deploy.operators.request import OperatorRequest, OperatorSource
+from bat_deploy.operators.request import OperatorRequest, OperatorSource, clamp_cmd_vel
 from bat_deploy.policy.controller import Controller
 from bat_deploy.policy.parallel import InferenceWorker
+from bat_deploy.runtime.signals import signals_deferred
 from bat_deploy.runtime.task_runner import TaskRunner
 from bat_deploy.safety.state_machine import SafetyConfig, StateMachine
 from bat_deploy.switching.gate import GateConfig, OpenGate, StabilityGate
@@ -59,9 +70,12 @@ class RunConfig:
     """Knobs of one run.
 
     Attributes:
-        max_s: Hard limit on run length (s of the backend clock) after start.
-        end_after_task_s: Keep running this long after the task finished (s).
-        end_after_damp_s: Stop this long after entering DAMP (s).
+        max_s: Hard limit on the run, counted from the first RUN (s of the backend clock); None = none.
+            Without ``hold``, a run that has not reached RUN within ``max_s`` of its start ends too.
+        hold: The robot procedure: the run never ends by itself; after the task the stable controller keeps
+            standing, and DAMP is held until an operator exits (see the module docstring).
+        end_after_task_s: Without ``hold``: keep running this long after the task finished (s).
+        end_after_damp_s: Without ``hold``: stop this long after entering DAMP (s).
         safety: Fault thresholds. gate: Stability-gate thresholds. switcher: The switcher's guards.
         fall_is_fault: In simulation, a fall (non-foot contact) trips DAMP.
         parallel_inference: Run the agile tracker's graph on a worker thread while the stable
@@ -72,7 +86,8 @@ class RunConfig:
         task_clock: How a dance phrase advances (:data:`bat_deploy.runtime.task_runner.TASK_CLOCKS`).
     """
 
-    max_s: float = 600.0
+    max_s: float | None = None
+    hold: bool = False
     end_after_task_s: float = 0.5
     end_after_damp_s: float = 1.0
     safety: SafetyConfig = field(default_factory=SafetyConfig)
@@ -82,6 +97,18 @@ class RunConfig:
     parallel_inference: bool = False
     inference_timeout_s: float = 0.05
     task_clock: str = "controller"
+
+
+def check_control_period(bundle: Bundle) -> None:
+    """Refuse a bundle whose ``control_dt`` differs from the period its controllers were trained at (their
+    spec's ``control_dt_s``): a policy run at another rate sees other dynamics, and a very short period
+    cannot be kept on the robot. Raises ConfigError naming the bundle's manifest and field."""
+    for slot, e in bundle.controllers.items():
+        trained = e.spec.control_dt_s
+        if trained is not None and abs(bundle.control_dt - trained) > 1e-9:
+            raise ConfigError(bundle.manifest_path, "control_dt",
+                              f"is {bundle.control_dt:g} s; expected {trained:g} s ({1 / trained:g} Hz), the period "
+                              f"controller {slot} (spec {e.spec.name}) was trained at")
 
 
 class Runtime(Stateful):
@@ -98,6 +125,7 @@ class Runtime(Stateful):
     """
 
     STATE_FIELDS = ("tick", "overruns", "run_t0", "falls", "switches", "stop_reason", "deadline", "damp_since",
+                    "task_done_t",
                     "_q_ref", "_n_transitions", "_op_vel", "_inference_failed", "rec", "req", "state", "command",
                     "ctx", "controllers", "gate", "switcher", "sm", "task", "task_runner", "operators", "backend")
 
@@ -112,6 +140,7 @@ class Runtime(Stateful):
         self.joints = bundle.robot
         n = self.joints.num_joints
         self.dt = bundle.control_dt
+        check_control_period(bundle)
         self.state = RobotState(n)
         self.command = RobotCommand(n)
         self.ctx = ObsContext(self.state, self.joints)
@@ -146,6 +175,7 @@ class Runtime(Stateful):
         self.stop_reason = ""
         self.deadline = 0.0
         self.damp_since: float | None = None
+        self.task_done_t: float | None = None
         self._q_ref = np.full(n, np.nan)
         outs = self.controllers[AGILE].policy.outputs
         self._ref_pos = outs["joint_pos"].reshape(-1) if "joint_pos" in outs else None
@@ -245,21 +275,26 @@ class Runtime(Stateful):
         self.deadline = be.clock.now()
 
     def close(self) -> None:
-        """Close the backend (a robot backend damps first), then the sinks, the operators and the worker."""
-        try:
-            self.backend.close()
-        finally:
-            for s in self.sinks:
-                s.close()
-            for op in self.operators:
-                op.close()
+        """Close the backend (a robot backend damps first), then the sinks, the operators and the worker;
+        each is closed even if another fails, and no signal cuts this short (it is delivered after)."""
+        with signals_deferred():
+            parts = [self.backend.close, *(s.close for s in self.sinks), *(op.close for op in self.operators)]
             if self._worker is not None:
-                self._worker.close()
+                parts.append(self._worker.close)
                 self._worker = None
+            errors = []
+            for close in parts:
+                try:
+                    close()
+                except Exception as exc:  # the others must still close; re-raised below
+                    errors.append(exc)
+            if errors:
+                raise errors[0]
 
     def run(self) -> None:
-        """Connect, tick until the task ends, a DAMP settles, or ``max_s``; always close the backend and
-        the sinks (also on Ctrl-C and exceptions)."""
+        """Connect, tick until the run ends (see the module docstring), always close the backend and the
+        sinks. Any other way out (Ctrl-C, a termination signal, an exception in the loop or a sink) writes a
+        damping command first and tells the sinks (``exit`` event) before closing, then re-raises."""
         try:
             self.start()
             gc.collect()
@@ -269,20 +304,50 @@ class Runtime(Stateful):
                 reason = self.step()
                 if self.on_tick is not None:
                     self.on_tick(self)
+                if not reason and self.cfg.max_s is not None:
+                    reason = self._time_limit(t_start)
                 if reason:
-                    self.stop_reason = reason
-                    return
-                if float(self.rec["t"]) - t_start >= self.cfg.max_s:
-                    self.stop_reason = f"time limit {self.cfg.max_s:.0f} s"
+                    self.stop_reason = self._with_task_outcome(reason)
                     return
                 self.wait_next()
-        except KeyboardInterrupt:
-            self.stop_reason = "interrupted (Ctrl-C)"
-            self.command.set_damping(self.cfg.safety.damp_kd, self.state.q)
-            self.backend.write(self.command)
+        except BaseException as exc:
+            with signals_deferred():
+                self.stop_reason = self._with_task_outcome(_exit_reason(exc))
+                self.damp_now(self.stop_reason)
             raise
         finally:
             self.close()
+
+    def _time_limit(self, t_start: float) -> str:
+        # max_s counts from RUN; an unattended run that never got there ends max_s after its start
+        t, lim = float(self.rec["t"]), self.cfg.max_s
+        if self.run_t0 is not None:
+            return f"time limit {lim:g} s after RUN" if t - self.run_t0 >= lim else ""
+        if not self.cfg.hold and t - t_start >= lim:
+            return f"time limit: no RUN within {lim:g} s"
+        return ""
+
+    def _with_task_outcome(self, reason: str) -> str:
+        return f"task complete, then {reason}" if self.task_done_t is not None else reason
+
+    def damp_now(self, why: str) -> None:
+        """Write one damping command now (kp 0, kd ``damp_kd``, bounded and finite) and tell the sinks
+        (``{"kind": "exit", "reason", "damping": true}``); a failing sink or backend does not stop the
+        others. The way out of every abnormal exit (see :meth:`run`)."""
+        t = float(self.rec["t"])
+        with contextlib.suppress(Exception):
+            t = self.backend.clock.now()
+        sent = True
+        try:
+            self.command.set_damping(self.cfg.safety.damp_kd, self.state.q)
+            self.sm.bound(self.command)
+            self.backend.write(self.command)
+        except Exception:  # the backend's close damps again
+            sent = False
+        event = {"t": t, "kind": "exit", "reason": why, "damping": sent, "mode": self.sm.mode_name}
+        for s in self.sinks:
+            with contextlib.suppress(Exception):
+                s.on_event(event)
 
     def wait_next(self) -> None:
         """Wait for the next absolute deadline (lockstep simulation: physics advances to it); on a wall
@@ -312,6 +377,8 @@ class Runtime(Stateful):
         t0 = perf()
         fresh = be.read(self.state)
         t = be.clock.now()
+        if not fresh and be.latched and sm.mode != Mode.DAMP:  # the link itself can no longer be trusted
+            sm.trip(be.latched, t, be.fault)
         sm.check_state(fresh, self.state, t, "" if fresh else be.fault)
         if (self.cfg.fall_is_fault and self.state.sim.valid and self.state.sim.non_foot_contact
                 and sm.mode != Mode.PASSIVE):
@@ -324,11 +391,14 @@ class Runtime(Stateful):
             op.poll(self.state, sm.mode, t, req)
         was_run = sm.mode == Mode.RUN
         sm.handle(req, self.state, t)
+        if sm.verdicts:
+            self._emit_verdicts(t)
         if req.task is not None:
             self._select_task(req.task, t)
         op_vel_on = req.cmd_vel_active
         if op_vel_on:
             self._op_vel[:] = req.cmd_vel
+            clamp_cmd_vel(self._op_vel)  # one set of limits for every source
         req.clear()
         if sm.mode == Mode.RUN and not was_run:
             self.run_t0 = t
@@ -336,8 +406,11 @@ class Runtime(Stateful):
 
         desired = STABLE
         if sm.mode == Mode.RUN:
-            desired = self.task_runner.step(t - self.run_t0, self.switcher.active == AGILE, vel)
-            if op_vel_on and desired == STABLE and self.task_runner.segment.frames is None:
+            tr = self.task_runner
+            desired = tr.step(t - self.run_t0, self.switcher.active == AGILE, vel)
+            if tr.done and self.task_done_t is None:
+                self.task_done_t = t
+            if op_vel_on and desired == STABLE and (tr.done or tr.segment.frames is None):
                 vel[:] = self._op_vel  # an operator's velocity overrides the task's stand/walk command
             self.ctx.command.stand = 1.0 if vel[0] == 0.0 and vel[1] == 0.0 and vel[2] == 0.0 else 0.0
         pc.set_time_step(self.task_runner.frame)
@@ -408,6 +481,10 @@ class Runtime(Stateful):
 
     def _end_reason(self, t: float) -> str:
         sm = self.sm
+        if sm.exit_requested:
+            return f"operator exit in {sm.mode_name}" + (f" ({sm.reason})" if sm.mode == Mode.DAMP else "")
+        if self.cfg.hold:
+            return ""
         if sm.mode == Mode.DAMP:
             self.damp_since = t if self.damp_since is None else self.damp_since
             if t - self.damp_since >= self.cfg.end_after_damp_s:
@@ -418,6 +495,12 @@ class Runtime(Stateful):
                 return "task complete"
         return ""
 
+    def _emit_verdicts(self, t: float) -> None:
+        # What the runtime did with this tick's operator requests (the network replies carry these).
+        for name, accepted, why in self.sm.verdicts:
+            self._emit({"t": t, "kind": "request", "name": name, "accepted": accepted, "reason": why,
+                        "mode": self.sm.mode_name})
+
     def _fill_record(self, t: float) -> None:
         rec, st = self.rec, self.state
         rec["t"] = t
@@ -425,7 +508,8 @@ class Runtime(Stateful):
         rec["robot_tick"] = st.tick
         rec["mode"] = self.sm.mode
         rec["active"] = self.switcher.active
-        rec["segment"] = self.task_runner.index if self.sm.mode == Mode.RUN else -1
+        rec["segment"] = (self.task_runner.index if self.sm.mode == Mode.RUN and self.task_done_t is None
+                          else -1)  # -1: outside RUN, or standing on after the task
         rec["q"] = st.q
         rec["dq"] = st.dq
         rec["q_target"] = self.command.q_target
@@ -445,4 +529,14 @@ class Runtime(Stateful):
         rec["fault"] = self.sm.fault
 
 
-__all__ = ["DWELL_NORM_S", "RunConfig", "Runtime"]
+def _exit_reason(exc: BaseException) -> str:
+    """Stop reason of an abnormal exit from :meth:`Runtime.run`."""
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted (Ctrl-C)"
+    name = getattr(exc, "name", "")
+    if type(exc).__name__ == "StopSignal":
+        return f"{name}: terminated by a signal"
+    return f"error: {type(exc).__name__}: {exc}"
+
+
+__all__ = ["DWELL_NORM_S", "RunConfig", "Runtime", "check_control_period"]

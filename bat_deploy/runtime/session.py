@@ -22,6 +22,7 @@ from bat_deploy.core.tick_record import RunSink
 from bat_deploy.io.trace import TraceSink
 from bat_deploy.operators.request import OperatorSource
 from bat_deploy.runtime.loop import RunConfig, Runtime
+from bat_deploy.runtime.signals import signals_deferred
 from bat_deploy.safety.state_machine import RUN
 from bat_deploy.switching.modes import DecisionMode
 
@@ -36,7 +37,8 @@ class SessionOptions:
         record: Write an MCAP record of every tick.
         progress: Show a progress bar.
         summary_path: Also write the summary JSON here.
-        max_s: Hard limit on the run (s of the backend clock).
+        max_s: Hard limit on the run, counted from RUN (s of the backend clock). None: no limit when the
+            run holds (the robot), else the task's length + 30 s.
     """
 
     run_root: Path = Path("runs")
@@ -66,10 +68,16 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
     """Run one session and return its summary (also written to ``<run_dir>/summary.json``).
 
     ``tasks`` are the tasks an operator may select by name before RUN (``task`` runs unless another is
-    selected); the summary describes the task that ran."""
-    cfg = replace(config or RunConfig(), max_s=opts.max_s if opts.max_s is not None else task.duration_s + 30.0)
+    selected); the summary describes the task that ran. However the run ends (its end, Ctrl-C, a
+    termination signal, an exception), the robot is damped first and the summary is written and the record
+    closed; then the exception, if any, is re-raised."""
+    cfg = config or RunConfig()
+    max_s = opts.max_s if opts.max_s is not None else None if cfg.hold else task.duration_s + 30.0
+    cfg = replace(cfg, max_s=max_s)
     run_dir = new_run_dir(opts.run_root, opts.label)
-    trace = TraceSink(bundle.robot.num_joints, int(cfg.max_s / bundle.control_dt) + 10)
+    # a bounded trace: the task plus an hour of standing on (the record keeps everything)
+    trace_s = (max_s if max_s is not None else 3600.0) + task.duration_s + 60.0
+    trace = TraceSink(bundle.robot.num_joints, int(trace_s / bundle.control_dt) + 10)
     sinks: list[RunSink] = [trace, *extra_sinks]
     if opts.record:
         from bat_deploy.io.recording.mcap_recorder import McapRecorder
@@ -104,33 +112,43 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
     rt = Runtime(backend, bundle, task, mode=mode, operators=operators, sinks=sinks, config=cfg,
                  mjcf_path=mjcf_path, on_tick=progress_hook, tasks=tasks)
     wall0 = time.perf_counter()
-    interrupted = False
+    failure: BaseException | None = None
     try:
         if progress_ctx is not None:
             progress_ctx.start()
         rt.run()
-    except KeyboardInterrupt:
-        interrupted = True
+    except BaseException as exc:  # damped and closed by Runtime.run; summarised below, then re-raised
+        failure = exc
     finally:
         if progress_ctx is not None:
             progress_ctx.stop()
+    if failure is not None and rt.tick == 0:
+        raise failure  # refused before the first tick (no robot, another controller): not a run to summarise
+    with signals_deferred():
+        summary = _summarise(rt, bundle, opts, run_dir, wall0, trace)
+    if failure is not None:
+        raise failure
+    return summary
+
+
+def _summarise(rt: Runtime, bundle: Bundle, opts: SessionOptions, run_dir: Path, wall0: float,
+               trace: TraceSink) -> dict[str, Any]:
+    """Build and write the summary (and the timeline plot) of a finished run."""
     wall = time.perf_counter() - wall0
     rows = trace.data
     task = rt.task  # an operator may have selected another one
     sim_s = float(rows["t"][-1] - rows["t"][0]) if rows.size else 0.0
-    facts = RunFacts(task=task, stop_reason=rt.stop_reason or ("interrupted" if interrupted else ""),
-                     falls=rt.falls, switches=rt.switches, wall_s=wall, sim_s=sim_s, backend=backend.name,
-                     frames_done=_frames_done(rt, task))
+    facts = RunFacts(task=task, stop_reason=rt.stop_reason, falls=rt.falls, switches=rt.switches, wall_s=wall,
+                     sim_s=sim_s, backend=rt.backend.name, frames_done=_frames_done(rt, task))
     summary = build_summary(rows, facts, bundle.control_dt, run_dir)
     summary["overruns"] = rt.overruns
     summary["recorded"] = opts.record
     summary["bundle"] = bundle.name
+    summary["max_s"] = rt.cfg.max_s
     write_summary(summary, run_dir / "summary.json")
     if opts.summary_path is not None:
         write_summary(summary, Path(opts.summary_path))
     plot_timeline(rows, task, run_dir / "timeline.png")
-    if interrupted:
-        raise KeyboardInterrupt
     return summary
 
 

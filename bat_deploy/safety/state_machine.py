@@ -7,8 +7,17 @@ State machine (nothing starts without an operator action)::
        +------------------reset------------------ DAMP <----+ stop / e-stop / any fault (from any mode)
 
 PASSIVE: motors disabled, zero torque. RAMP: linear interpolation from the measured pose to the default
-pose (``ramp_s``) with default gains. HOLD: default pose. RUN: the active policy's targets. DAMP: kp = 0,
-kd = ``damp_kd`` — latched: only ``reset`` leaves it, to PASSIVE, and never restarts motion by itself.
+pose (``ramp_s``) with default gains; it starts only from a finite reading with every joint inside its
+range (plus ``joint_limit_margin_rad``), otherwise *start* is refused with the reason. HOLD: default pose.
+RUN: the active policy's targets. DAMP: kp = 0, kd = ``damp_kd`` — latched: only ``reset`` leaves it, to
+PASSIVE, and never restarts motion by itself; a reset after an e-stop must come from the robot's side (the
+remote or the runtime's terminal), never over the network. *stop* in DAMP or PASSIVE asks the runtime to
+exit (:attr:`StateMachine.exit_requested`).
+
+Whatever the mode and whatever the bundle says, every command leaves :meth:`StateMachine.command` inside the
+robot's joint table: position targets clamped to the joint ranges, kp <= ``kp_max``, kd <= ``kd_max``, and
+every field finite. Each operator request gets a verdict (:attr:`StateMachine.verdicts`): what the runtime
+really did with it, which the network replies carry.
 """
 
 from __future__ import annotations
@@ -42,6 +51,9 @@ class SafetyConfig:
         joint_speed_ticks: ... for this many ticks in a row trips DAMP (violent shaking, a sensor fault).
             Generous on purpose: the default dance peaks at ~0.55 of the limits in simulation, and an
             eager speed trip is itself a known cause of surprise stops (GR00T-WBC#134).
+        kp_max: Largest position gain any command may carry (Nm/rad); the bundle's gains are capped to it
+            (the same bound ``bat-deploy check`` applies, ``bat_deploy.config.check.KP_RANGE``).
+        kd_max: Largest velocity gain any command may carry (Nm s/rad), as ``KD_RANGE``.
     """
 
     ramp_s: float = 2.0
@@ -52,6 +64,8 @@ class SafetyConfig:
     damp_kd: float = 8.0
     joint_speed_factor: float = 1.5
     joint_speed_ticks: int = 3
+    kp_max: float = 500.0
+    kd_max: float = 50.0
 
 
 @dataclass
@@ -62,10 +76,13 @@ class StateMachine(Stateful):
         mode: Current mode (index into ``MODES``).
         fault: Latched fault code (0 = none).
         reason: Human-readable reason of the last DAMP.
+        exit_requested: An operator asked the runtime to exit (*stop* while in DAMP or PASSIVE).
+        verdicts: What the latest :meth:`handle` did with each request it got: ``(request, accepted,
+            reason)``, e.g. ``("start", False, "left_knee_joint reads nan rad")``; empty on most ticks.
     """
 
-    STATE_FIELDS = ("mode", "fault", "reason", "transitions", "_ramp_from", "_scratch", "_ramp_k", "_stale",
-                    "_overrun_streak", "_below", "_above", "_abs_dq", "_fast", "_fast_streak")
+    STATE_FIELDS = ("mode", "fault", "reason", "transitions", "exit_requested", "_ramp_from", "_scratch",
+                    "_ramp_k", "_stale", "_overrun_streak", "_below", "_above", "_abs_dq", "_fast", "_fast_streak")
 
     joints: JointTable
     cfg: SafetyConfig = field(default_factory=SafetyConfig)
@@ -91,6 +108,11 @@ class StateMachine(Stateful):
         self._abs_dq = np.zeros(self.joints.num_joints)
         self._fast = np.zeros(self.joints.num_joints, dtype=bool)
         self._fast_streak = 0
+        self._bad = np.zeros(self.joints.num_joints, dtype=bool)
+        self.exit_requested = False
+        self.verdicts: list[tuple[str, bool, str]] = []
+        self._kd_cap = np.full(self.joints.num_joints, self.cfg.kd_max)
+        self._kp_cap = np.full(self.joints.num_joints, self.cfg.kp_max)
 
     @property
     def mode_name(self) -> str:
@@ -110,23 +132,75 @@ class StateMachine(Stateful):
         self._go(DAMP, t, self.reason)
 
     def handle(self, req: OperatorRequest, state: RobotState, t: float) -> None:
-        """Apply operator requests (e-stop first; it overrides everything)."""
+        """Apply operator requests (e-stop first; it overrides everything) and note a verdict for each
+        request in :attr:`verdicts` (cleared first; allocates only when there is a request)."""
+        v = self.verdicts
+        if v:
+            v.clear()
         if req.estop:
+            if req.estop_new or self.mode != DAMP:
+                v.append(("estop", True, "e-stop latched: DAMP"))
             self.trip("operator_estop", t, f"from {req.estop_source}" if req.estop_source else "")
+            if req.stop:  # the operator may always leave a damped robot
+                self.exit_requested = True
+                v.append(("stop", True, "exit requested in DAMP"))
+            for name in ("start", "run", "reset"):
+                if getattr(req, name):
+                    v.append((name, False, "an e-stop is latched: it is cleared only at the robot (the remote "
+                                           "or the runtime's terminal)"))
             return
-        if req.stop and self.mode != PASSIVE:
-            self.trip("operator_stop", t)
+        if req.stop:
+            if self.mode in (DAMP, PASSIVE):
+                self.exit_requested = True
+                v.append(("stop", True, f"exit requested in {MODES[self.mode]}"))
+            else:
+                self.trip("operator_stop", t)
+                v.append(("stop", True, "DAMP"))
             return
-        if self.mode == PASSIVE and req.start:
-            self._ramp_from[:] = state.q
-            self._ramp_k = 0
-            self._go(RAMP, t, "start")
-        elif self.mode == HOLD and req.run:
-            self._go(RUN, t, "run")
-        elif self.mode == DAMP and req.reset:
-            self.fault = 0
-            self.reason = ""
-            self._go(PASSIVE, t, "reset")
+        if req.start:
+            if self.mode != PASSIVE:
+                v.append(("start", False, f"start acts only in PASSIVE (now {MODES[self.mode]})"))
+            else:
+                why = self._unsafe_to_ramp(state)
+                if why:
+                    v.append(("start", False, why))
+                else:
+                    self._ramp_from[:] = state.q
+                    self._ramp_k = 0
+                    self._go(RAMP, t, "start")
+                    v.append(("start", True, "RAMP to the default pose"))
+        if req.run:
+            if self.mode == HOLD:
+                self._go(RUN, t, "run")
+                v.append(("run", True, "RUN"))
+            else:
+                v.append(("run", False, f"run acts only in HOLD (now {MODES[self.mode]})"))
+        if req.reset:
+            if self.mode != DAMP:
+                v.append(("reset", False, f"reset acts only in DAMP (now {MODES[self.mode]})"))
+            elif self.fault == FAULT_CODE["operator_estop"] and req.reset_network:
+                v.append(("reset", False, "an e-stop is cleared only at the robot (the remote or the runtime's "
+                                          "terminal), never over the network"))
+            else:
+                self.fault = 0
+                self.reason = ""
+                self._go(PASSIVE, t, "reset")
+                v.append(("reset", True, "PASSIVE (zero torque)"))
+
+    def _unsafe_to_ramp(self, state: RobotState) -> str:
+        """Why RAMP must not start from ``state`` ("" when it may): a non-finite reading, or a joint outside
+        its range (plus the fault margin). Start-up path only (allocates on refusal)."""
+        if not state.is_finite():
+            return "refused: the robot's reading is not finite (" + ", ".join(
+                name for name, a in (("q", state.q), ("dq", state.dq), ("tau_est", state.tau_est),
+                                     ("imu_quat_wxyz", state.imu_quat_wxyz), ("gyro", state.gyro),
+                                     ("acc", state.acc)) if not np.isfinite(a).all()) + ")"
+        out = (state.q < self._lo) | (state.q > self._hi)
+        if out.any():
+            k = int(np.argmax(out))
+            return (f"refused: {self.joints.names[k]} reads {state.q[k]:.2f} rad, outside its range "
+                    f"[{self.joints.pos_lower[k]:.2f}, {self.joints.pos_upper[k]:.2f}] rad")
+        return ""
 
     def check_state(self, fresh: bool, state: RobotState, t: float, why_stale: str = "") -> None:
         """Fault checks on the state of this tick (stale, non-finite, tilt, joint limits). ``why_stale`` is
@@ -175,7 +249,31 @@ class StateMachine(Stateful):
 
     def command(self, state: RobotState, policy_target: np.ndarray, kp: np.ndarray, kd: np.ndarray,
                 cmd: RobotCommand, t: float) -> None:
-        """Write this tick's command for the current mode into ``cmd`` (in place)."""
+        """Write this tick's command for the current mode into ``cmd`` (in place), then bound it to the
+        joint table (:meth:`bound`)."""
+        self._command(state, policy_target, kp, kd, cmd, t)
+        self.bound(cmd)
+
+    def bound(self, cmd: RobotCommand) -> None:
+        """Clamp ``cmd`` to the robot's joint table whatever produced it: q targets inside the joint ranges
+        (a non-finite target becomes the default pose), 0 <= kp <= ``kp_max``, 0 <= kd <= ``kd_max``
+        (a non-finite gain becomes 0), dq target and feed-forward torque finite. In place, no allocation."""
+        j = self.joints
+        q = cmd.q_target
+        np.nan_to_num(q, copy=False, nan=np.inf, posinf=np.inf, neginf=np.inf)
+        np.isinf(q, out=self._bad)
+        np.copyto(q, j.default_pose, where=self._bad)
+        np.minimum(q, j.pos_upper, out=q)
+        np.maximum(q, j.pos_lower, out=q)
+        for g, cap in ((cmd.kp, self._kp_cap), (cmd.kd, self._kd_cap)):
+            np.nan_to_num(g, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+            np.minimum(g, cap, out=g)
+            np.maximum(g, 0.0, out=g)
+        np.nan_to_num(cmd.dq_target, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+        np.nan_to_num(cmd.tau_ff, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+
+    def _command(self, state: RobotState, policy_target: np.ndarray, kp: np.ndarray, kd: np.ndarray,
+                 cmd: RobotCommand, t: float) -> None:
         m = self.mode
         if m == PASSIVE:
             cmd.set_passive()
@@ -191,8 +289,7 @@ class StateMachine(Stateful):
                 self.trip("non_finite_action", t)
                 cmd.set_damping(self.cfg.damp_kd, state.q)
                 return
-            np.minimum(policy_target, self.joints.pos_upper, out=cmd.q_target)
-            np.maximum(cmd.q_target, self.joints.pos_lower, out=cmd.q_target)
+            np.copyto(cmd.q_target, policy_target)
             cmd.kp[:] = kp
             cmd.kd[:] = kd
             return

@@ -3,6 +3,7 @@ schema: bat-deploy/controller-spec@1
 # holosoma concatenates its terms in ALPHABETICAL order of their names; here that order is written out.
 name: holosoma_loco
 reference: velocity
+control_dt_s: 0.02          # trained at 50 Hz: the bundle must run it at this period
 phase_period_s: 1.0          # gait phase advances 2*pi per second
 inputs:
   - {name: actor_obs, shape: [1, 100], source: obs}

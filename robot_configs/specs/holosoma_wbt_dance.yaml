@@ -5,6 +5,7 @@ schema: bat-deploy/controller-spec@1
 # Terms in holosoma's alphabetical order, written out.
 name: holosoma_wbt_dance
 reference: motion
+control_dt_s: 0.02          # trained at 50 Hz: the bundle must run it at this period
 inputs:
   - {name: obs, shape: [1, 154], source: obs}
   - {name: time_step, shape: [1, 1], source: time_step}

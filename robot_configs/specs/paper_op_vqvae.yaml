@@ -7,6 +7,7 @@ schema: bat-deploy/controller-spec@1
 # Outputs: 4 codebook indices per window (float32 holding integers) and the option head's 2 logits.
 name: paper_op_vqvae
 reference: switcher
+control_dt_s: 0.02          # trained at 50 Hz: the bundle must run it at this period
 inputs:
   - {name: motion_window, shape: [1, 576], source: obs}
 outputs:

@@ -7,6 +7,7 @@ schema: bat-deploy/controller-spec@1
 # default pose at the unmapped joints, q* = q_init + 0.25 u.
 name: paper_pi_c
 reference: motion
+control_dt_s: 0.02          # trained at 50 Hz: the bundle must run it at this period
 inputs:
   - {name: obs, shape: [1, 2154], source: obs}
 outputs:

@@ -4,6 +4,7 @@ schema: bat-deploy/controller-spec@1
 # Joint positions are relative to the default pose.
 name: paper_pi_d
 reference: velocity
+control_dt_s: 0.02          # trained at 50 Hz: the bundle must run it at this period
 inputs:
   - {name: obs, shape: [1, 575], source: obs}
 outputs:

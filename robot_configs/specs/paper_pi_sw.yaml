@@ -7,6 +7,7 @@ schema: bat-deploy/controller-spec@1
 # open, progress through the current task segment.
 name: paper_pi_sw
 reference: switcher
+control_dt_s: 0.02          # trained at 50 Hz: the bundle must run it at this period
 inputs:
   - {name: obs, shape: [1, 650], source: obs}
 outputs:

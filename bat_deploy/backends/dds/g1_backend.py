@@ -24,8 +24,26 @@ Timing contract (wall clock, :class:`bat_deploy.backends.dds.clock.WallClock`):
 Start-up (``connect``): join the domain on the chosen NIC only; wait for the first good lowstate
 (``connect_timeout_s``), latch its ``mode_machine``; refuse to start (FaultError) when anyone else is
 already publishing ``rt/lowcmd`` (matched writers or samples within ``other_writer_window_s``, as
-unitree_rl_lab checks); optionally release Unitree's built-in controller via the motion_switcher RPC.
-Nothing is written before ``activate``; ``close`` sends damping (kp = 0, kd = ``damp_kd``) first.
+unitree_rl_lab checks) or a second publisher of ``rt/lowstate`` is matched; optionally release Unitree's
+built-in controller via the motion_switcher RPC. Nothing is written before ``activate``; ``close`` sends
+damping (kp = 0, kd = ``damp_kd``) first.
+
+Other participants, for the whole run (each latches a named fault, :attr:`G1DdsBackend.latched`, and every
+later ``read`` returns False, so the runtime damps at once):
+
+* ``other_lowcmd_writer``: a second ``rt/lowcmd`` writer is matched (the two controllers' commands would
+  alternate at the motors); checked every ``read`` (~1 us);
+* ``other_lowstate_source``: a second ``rt/lowstate`` publisher is matched, or the robot's ``tick`` goes
+  backwards (two robots or a stale simulator interleaved);
+* ``robot_tick_frozen``: samples keep arriving but the robot's ``tick`` has not advanced for ``max_age_s``;
+* ``bad_crc_rate``: ``crc_window_bad`` of the last ``crc_window`` lowstate samples failed their CRC (a
+  corrupting link that never produces a streak);
+* ``loop_stalled``: a watchdog thread outside the loop's thread sees no ``write`` for ``stall_s`` (a hung call,
+  the GIL held elsewhere) and sends damping itself, repeated every ``stall_s`` while the stall lasts; after
+  it fired every ``write`` sends damping. (A C call that holds the GIL forever stops this thread too; the
+  motors then hold the last command, which after a fired watchdog is damping.)
+
+No command leaves this backend with a non-finite field: damping is built from the last finite readings.
 """
 
 from __future__ import annotations
@@ -56,7 +74,8 @@ class _LowStateInbox:
     """Newest good lowstate from the listener thread: ``latest = (raw, t_rx, seq)``, replaced atomically
     (``seq`` counts good samples)."""
 
-    def __init__(self, motor_index: np.ndarray, clock: Callable[[], float]) -> None:
+    def __init__(self, motor_index: np.ndarray, clock: Callable[[], float], crc_window: int = 100,
+                 crc_window_bad: int = 20) -> None:
         self._check = LowStateDecoder(motor_index)  # used from the listener thread only
         self._clock = clock
         self.latest: tuple[bytes, float, int] | None = None
@@ -67,9 +86,21 @@ class _LowStateInbox:
         self.bad_format = 0
         self.reader: RawReader | None = None
         self.arrived = threading.Event()
+        self.last_tick = -1
+        self.tick_advanced_s = 0.0
+        self.latched: tuple[str, str] | None = None  # (fault name, detail), set once by the listener
+        self._crc_bad = np.zeros(crc_window, dtype=bool)
+        self._crc_i = 0
+        self._crc_bad_n = 0
+        self._crc_limit = crc_window_bad
+
+    def _latch(self, name: str, detail: str) -> None:
+        if self.latched is None:
+            self.latched = (name, detail)
 
     def on_data(self) -> None:
-        """Listener callback (CycloneDDS thread): take raw samples, keep the newest with a good CRC."""
+        """Listener callback (CycloneDDS thread): take raw samples, keep the newest with a good CRC; count
+        bad CRCs as a streak and over a window; check that the robot's tick moves forward."""
         if self.reader is None:
             return
         for raw in self.reader.take():
@@ -78,11 +109,26 @@ class _LowStateInbox:
             if not self._check.load(raw):
                 self.bad_format += 1
                 continue
-            if not self._check.crc_ok():
+            bad = not self._check.crc_ok()
+            ring, i = self._crc_bad, self._crc_i
+            self._crc_bad_n += int(bad) - int(ring[i])
+            ring[i] = bad
+            self._crc_i = (i + 1) % ring.size
+            if self._crc_bad_n >= self._crc_limit:
+                self._latch("bad_crc_rate", f"{self._crc_bad_n} of the last {ring.size} lowstate samples failed "
+                            f"their CRC (bound {self._crc_limit})")
+            if bad:
                 self.bad_crc_streak += 1
                 self.bad_crc_total += 1
                 continue
             self.bad_crc_streak = 0
+            tick = self._check.tick
+            if tick > self.last_tick or self.last_tick < 0:
+                self.tick_advanced_s = t_rx
+            elif tick < self.last_tick:
+                self._latch("other_lowstate_source", f"the robot's tick went backwards from {self.last_tick} to "
+                            f"{tick}: another robot or simulator is publishing rt/lowstate")
+            self.last_tick = tick
             self.good += 1
             self.latest = (raw, t_rx, self.good)
             self.arrived.set()
@@ -100,6 +146,9 @@ class G1DdsBackend:
             the runtime's stale-tick count on top the robot damps ~0.2 s after the last good sample
             (holosoma damps after 0.5 s, unitree_rl_lab times out after 1 s).
         bad_crc_limit: This many consecutive bad-CRC lowstate samples make ``read`` fail.
+        crc_window, crc_window_bad: ``crc_window_bad`` bad CRCs among the last ``crc_window`` lowstate
+            samples latch ``bad_crc_rate`` (20 of 100: 0.2 s at 500 Hz).
+        stall_s: The watchdog sends damping when no ``write`` came for this long (s) after the first one.
         connect_timeout_s: How long ``connect`` waits for the first lowstate (s).
         other_writer_window_s: How long ``connect`` watches ``rt/lowcmd`` for another publisher (s).
         damp_kd: Velocity gain of the damping command sent by ``close`` (Nm s/rad).
@@ -122,7 +171,8 @@ class G1DdsBackend:
     """
 
     def __init__(self, interface: str, domain: int, joint_table: JointTable, *, mode_pr: int = MODE_PR,
-                 max_age_s: float = 0.1, bad_crc_limit: int = 10, connect_timeout_s: float = 5.0,
+                 max_age_s: float = 0.1, bad_crc_limit: int = 10, crc_window: int = 100,
+                 crc_window_bad: int = 20, stall_s: float = 0.1, connect_timeout_s: float = 5.0,
                  other_writer_window_s: float = 0.3, damp_kd: float | None = None,
                  republish_hz: float | None = None, release_sport_mode: bool = False,
                  builtin_check_s: float | None = 2.0, port_base: int = DEFAULT_PORT_BASE,
@@ -144,13 +194,21 @@ class G1DdsBackend:
         self.clock = WallClock()
         self.realtime = True
         self.fault = ""
+        self.latched = ""
         self.mode_machine = -1
         self.writes = 0
+        self.stall_s = float(stall_s)
         self._log = log or (lambda msg: print(f"bat-deploy: {msg}", file=sys.stderr))
-        self._inbox = _LowStateInbox(joint_table.motor_index, self.clock.now)
+        self._inbox = _LowStateInbox(joint_table.motor_index, self.clock.now, crc_window, crc_window_bad)
         self._decoder = LowStateDecoder(joint_table.motor_index)
         self._encoder = LowCmdEncoder(joint_table.motor_index)
         self._damp = RobotCommand(joint_table.num_joints)
+        self._damp_state = RobotState(joint_table.num_joints)
+        self._damp_decoder = LowStateDecoder(joint_table.motor_index)
+        self._damp_encoder = LowCmdEncoder(joint_table.motor_index)
+        self._damp_lock = threading.Lock()
+        self._watch: RawReader | None = None
+        self._watchdog: _Watchdog | None = None
         self._participant = None
         self._state_reader: RawReader | None = None
         self._cmd_writer: RawWriter | None = None
@@ -202,12 +260,19 @@ class G1DdsBackend:
         if remaining > 0:
             time.sleep(remaining)
         others, samples = watch.matched_writers(), len(watch.take())
-        watch.close()
         if others or samples:
+            watch.close()
             raise FaultError(f"another process is already publishing rt/lowcmd on domain {self.domain} "
                              f"({others} writer(s), {samples} recent sample(s)); refusing to start. Stop "
                              "the other controller first (if it just crashed, its DDS lease expires within "
                              "~10 s).")
+        publishers = self._state_reader.matched_writers()
+        if publishers > 1:
+            watch.close()
+            raise FaultError(f"{publishers} publishers of rt/lowstate on domain {self.domain}: another robot or "
+                             "a stale simulator shares this network; refusing to start (the policies would be "
+                             "fed alternating robots)")
+        self._watch = watch  # kept for the whole run: a second lowcmd writer mid-run is a fault
         raw = inbox.latest[0]  # type: ignore[index]
         self._decoder.load(raw)
         self.mode_machine = self._decoder.mode_machine
@@ -223,18 +288,36 @@ class G1DdsBackend:
         if self.republish_hz and self._republisher is None:
             self._republisher = _Republisher(self._cmd_writer, self.republish_hz)
             self._republisher.start()
+        if self.stall_s > 0 and self._watchdog is None:
+            self._watchdog = _Watchdog(self, self.stall_s)
+            self._watchdog.start()
+
+    def send_damping(self) -> None:
+        """Publish one damping command (kp = 0, kd = ``damp_kd``) at the newest finite joint readings, from
+        any thread (the watchdog's, ``close``); every field finite. No-op before ``activate``."""
+        writer, latest = self._cmd_writer, self._inbox.latest
+        if not self._active or writer is None:
+            return
+        with self._damp_lock:
+            if latest is not None:
+                self._damp_decoder.load(latest[0])
+                self._damp_decoder.decode_into(self._damp_state)
+            self._damp.set_damping(self.damp_kd, self._damp_state.q)
+            wire = self._damp_encoder.encode(self._damp, self.mode_pr, self._echo())
+            if self._republisher is not None:
+                self._republisher.latest = bytes(wire)
+            writer.write(wire)
 
     def close(self) -> None:
         """Send damping (kp = 0, kd = ``damp_kd`` at the last measured position), stop, leave the domain."""
+        if self._watchdog is not None:
+            self._watchdog.stop()
+            self._watchdog = None
         if self._republisher is not None:
             self._republisher.stop()
             self._republisher = None
-        if self._active and self._cmd_writer is not None and self._inbox.latest is not None:
-            state = RobotState(self.table.num_joints)
-            self._decoder.load(self._inbox.latest[0])
-            self._decoder.decode_into(state)
-            self._damp.set_damping(self.damp_kd, state.q)
-            self._cmd_writer.write(self._encoder.encode(self._damp, self.mode_pr, self._echo()))
+        if self._active and self._cmd_writer is not None:
+            self.send_damping()
             if self._cmd_writer.matched_readers():
                 # Let the damping land before the writer goes away (0.1 s at most); cyclonedds 11.0.1
                 # raises AttributeError instead of returning False when this times out.
@@ -246,6 +329,7 @@ class G1DdsBackend:
         """Delete every DDS entity of this backend (the listener stops before this returns)."""
         self._active = False
         self._inbox.reader = None
+        self._watch = None
         if self._participant is not None:
             close_participant(self._participant)
         self._state_reader = None
@@ -258,6 +342,8 @@ class G1DdsBackend:
         untouched, with :attr:`fault` set, when stale, in a bad-CRC streak, or after a mode change."""
         inbox = self._inbox
         latest = inbox.latest
+        if not self._latched_fault:
+            self._check_participants(inbox)
         if self._latched_fault:
             if latest is not None:
                 self._decoder.load(latest[0])  # keep tracking the robot's mode_machine for the echo
@@ -271,7 +357,14 @@ class G1DdsBackend:
                           f"({inbox.bad_crc_total} in total)")
             return False
         raw, t_rx, seq = latest
-        age = self.clock.now() - t_rx
+        now = self.clock.now()
+        age = now - t_rx
+        frozen = now - inbox.tick_advanced_s
+        if age <= self.max_age_s < frozen:
+            self._latch("robot_tick_frozen", f"lowstate keeps arriving but the robot's tick has stayed at "
+                        f"{inbox.last_tick} for {frozen * 1e3:.0f} ms (bound {self.max_age_s * 1e3:.0f} ms)")
+            self.fault = self._latched_fault
+            return False
         if age > self.max_age_s:
             self.fault = f"lowstate is {age * 1e3:.0f} ms old (bound {self.max_age_s * 1e3:.0f} ms)"
             return False
@@ -288,10 +381,36 @@ class G1DdsBackend:
         self.fault = ""
         return True
 
+    def _latch(self, name: str, detail: str) -> None:
+        """Latch a named link fault (first one wins): every later ``read`` returns False."""
+        if not self._latched_fault:
+            self.latched = name
+            self._latched_fault = f"{name}: {detail}"
+
+    def _check_participants(self, inbox: _LowStateInbox) -> None:
+        """Per ``read`` (~2 us): faults the listener latched, another lowcmd writer, another lowstate
+        publisher."""
+        if inbox.latched is not None:
+            self._latch(*inbox.latched)
+        elif self._watch is not None and self._watch.matched_writers() > 1:
+            self._latch("other_lowcmd_writer", f"another process started publishing rt/lowcmd on domain "
+                        f"{self.domain} mid-run ({self._watch.matched_writers() - 1} other writer(s))")
+        elif self._state_reader is not None and self._state_reader.matched_writers() > 1:
+            self._latch("other_lowstate_source", f"{self._state_reader.matched_writers()} publishers of "
+                        "rt/lowstate: another robot or simulator joined the domain")
+
     def write(self, command: RobotCommand) -> None:
-        """Encode and publish ``command`` (ignored until ``activate``)."""
+        """Encode and publish ``command`` (ignored until ``activate``). After the watchdog fired, damping
+        is sent instead, whatever ``command`` says."""
         if not self._active or self._cmd_writer is None:
             return
+        wd = self._watchdog
+        if wd is not None:
+            wd.last_write_s = time.perf_counter()
+            if wd.fired:
+                self.send_damping()
+                self.writes += 1
+                return
         wire = self._encoder.encode(command, self.mode_pr, self._echo())
         if self._republisher is not None:
             self._republisher.latest = bytes(wire)
@@ -342,6 +461,43 @@ class G1DdsBackend:
     def _echo(self) -> int:
         """``mode_machine`` to send: the robot's current one (so damping is accepted after a change)."""
         return self._decoder.mode_machine if self._latched_fault else self.mode_machine
+
+
+class _Watchdog(threading.Thread):
+    """Sends damping when the control loop has not written for ``stall_s`` (after its first write): a thread
+    outside the loop's, waking every ``stall_s / 4``."""
+
+    def __init__(self, backend: G1DdsBackend, stall_s: float) -> None:
+        super().__init__(name="lowcmd-watchdog", daemon=True)
+        self._backend = backend
+        self._stall_s = stall_s
+        self._halt = threading.Event()
+        self.last_write_s: float | None = None
+        self.fired = False
+        self.fired_after_s = float("nan")
+
+    def run(self) -> None:
+        be, period = self._backend, self._stall_s / 4
+        sent_s = 0.0
+        while not self._halt.wait(period):
+            last = self.last_write_s
+            if last is None:
+                continue
+            now = time.perf_counter()
+            quiet = now - last
+            if quiet > self._stall_s and now - sent_s >= self._stall_s:
+                if not self.fired:
+                    self.fired = True
+                    self.fired_after_s = quiet
+                    be._latch("loop_stalled", f"no command from the control loop for {quiet * 1e3:.0f} ms (bound "
+                              f"{self._stall_s * 1e3:.0f} ms); the watchdog sent damping")
+                with contextlib.suppress(Exception):  # the loop's own way out damps too
+                    be.send_damping()
+                sent_s = now
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(timeout=1.0)
 
 
 class _Republisher(threading.Thread):
