@@ -6,9 +6,13 @@
     bat-deploy send task demo
     ... [--endpoint tcp/127.0.0.1:7450 | --config docs/zenoh/laptop.json5]
 
-Waits for the runtime's acknowledgement and prints it. Exit status: 0 accepted, 1 refused (the reason is
-printed), 2 bad input or no runtime reachable. Use it from scripts or a second terminal; ``bat-monitor``
-is the live view (and has the e-stop key).
+Waits for the runtime's verdict and prints it: for start/run/stop/reset/task, what the runtime's loop
+really did with the request (e.g. ``start: refused: start acts only in PASSIVE (now RUN)``); for estop and
+cmd_vel, the command intake's reply (a velocity beyond the limits is clamped, and it says so). Exit status:
+0 accepted, 1 refused or no verdict (the reason is printed), 2 bad input or no runtime reachable. Commands
+carry the run's secret, read from the runtime's 0600 secret file (``--secret-file``; by default the one
+for ``--endpoint``). Use it from scripts or a second terminal; ``bat-monitor`` is the live view (and has
+the e-stop key).
 """
 
 from __future__ import annotations
@@ -50,6 +54,8 @@ def main_send(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--config", type=Path, default=None, help="JSON5 zenoh client config (network link)")
     p.add_argument("--robot", default="g1", help="robot name of the keys (bat/<robot>/...)")
     p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the runtime (s)")
+    p.add_argument("--secret-file", type=Path, default=None,
+                   help="the runtime's per-run secret file (default: the one for --endpoint)")
     a = p.parse_args(argv)
     value = _value(p, a.command, a.value)
 
@@ -57,7 +63,9 @@ def main_send(argv: Sequence[str] | None = None) -> int:
     from bat_deploy.io.telemetry.client import TelemetryClient
 
     try:
-        client = TelemetryClient(robot=a.robot, endpoint=a.endpoint, config_file=a.config, retry_s=0.05).start()
+        # no tick stream: a one-shot tool needs events only, and no zenoh callback is busy with ticks at exit
+        client = TelemetryClient(robot=a.robot, endpoint=a.endpoint, config_file=a.config, retry_s=0.05,
+                                 secret_file=a.secret_file, ticks=False).start()
     except BatDeployError as exc:
         print(f"bat-deploy send: error: {exc}", file=sys.stderr)
         return 2
@@ -73,14 +81,26 @@ def main_send(argv: Sequence[str] | None = None) -> int:
         deadline = time.monotonic() + 2.0
         while time.monotonic() < deadline:
             for e in client.model.snapshot().events:
-                if id(e) not in before and e.get("kind") == "command" and e.get("name") == a.command:
+                if id(e) not in before and _is_reply(e, a.command, value):
+                    reason = e.get("reason") or ""
                     if e.get("accepted"):
-                        print(f"{a.command}: accepted")
+                        print(f"{a.command}: accepted" + (f" ({reason})" if reason else ""))
                         return 0
-                    print(f"{a.command}: refused: {e.get('reason', '')}")
+                    print(f"{a.command}: refused: {reason}")
                     return 1
             time.sleep(0.02)
-        print(f"{a.command}: sent; no acknowledgement within 2 s (acks are rate-limited to 20/s)")
-        return 0
+        print(f"{a.command}: sent; no verdict from the runtime within 2 s (replies are rate-limited to 20/s)")
+        return 1
     finally:
         client.close()
+
+
+def _is_reply(event: dict, command: str, value: object) -> bool:
+    """The reply to ``command``: the intake's refusal or acknowledgement (``kind: command``), or the loop's
+    verdict (``kind: request``; ``kind: task`` naming the selected task)."""
+    kind, name = event.get("kind"), event.get("name")
+    if kind == "command":
+        return name == command
+    if command == "task":
+        return kind == "task" and name == value
+    return kind == "request" and name == command

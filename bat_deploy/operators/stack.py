@@ -88,8 +88,10 @@ class OperatorStack:
         if self.link is not None:
             info = self.link.link.link_info
             what = "commands + e-stop" if self.link.link.config.commands_enabled else "e-stop only"
+            secret = self.link.secret_file
             parts.append(f"zenoh on {', '.join(info.endpoints)} (telemetry, {what}"
-                         f"{', authenticated' if info.authenticated else ''})")
+                         f"{', authenticated' if info.authenticated else ''}"
+                         f"{f'; commands carry the run secret in {secret} (0600)' if secret else ''})")
         return "; ".join(parts) or "no keyboard (stdin is not a terminal), no network link"
 
     def record_to(self, sink: RunSink) -> None:

@@ -208,11 +208,11 @@ def test_command_flood_leaves_poll_flat(make_link, client, capsys) -> None:
         req = inputs.poll()
         assert 0 <= req.cmd_vel[0] <= (n - 1) * 1e-4 and req.cmd_vel[1] == 0.0
         assert not (req.start or req.run or req.stop or req.reset or req.estop)
-        sender.send_command("cmd_vel", [0.7, 0.0, 0.1])  # after the burst, a fresh command passes
+        sender.send_command("cmd_vel", [0.5, 0.0, 0.1])  # after the burst, a fresh command passes
         sender.send_command("estop")  # and so does an e-stop
         assert wait_until(lambda: link.commands.accepted == accepted + 2)
         req = inputs.poll()
-        assert req.estop and req.cmd_vel.tolist() == pytest.approx([0.7, 0.0, 0.1])
+        assert req.estop and req.cmd_vel.tolist() == pytest.approx([0.5, 0.0, 0.1])
     finally:
         sender.close()
     q, d = np.percentile(quiet * 1e6, [50, 99]), np.percentile(np.array(during) * 1e6, [50, 99])
@@ -274,9 +274,8 @@ def test_network_config_validation(tmp_path: Path) -> None:
     f = _robot_config_file(tmp_path, lan)
     with pytest.raises(ConfigError, match=re.escape("transport.auth.usrpwd.dictionary_file")):
         robot_session_config(TelemetryConfig(zenoh_config=f, commands_enabled=True))
-    zcfg, info = robot_session_config(TelemetryConfig(zenoh_config=f))  # telemetry only: allowed
-    assert info.networked and not info.authenticated
-    assert zcfg.get_json("access_control/enabled") in ("false", "null")
+    with pytest.raises(ConfigError, match=r"listen.endpoints\[0\].*not a loopback address.*authentication"):
+        robot_session_config(TelemetryConfig(zenoh_config=f))  # not even telemetry on an open LAN listener
 
     auth = {"transport": {"auth": {"usrpwd": {"dictionary_file": str(_dict_file(tmp_path))}}}}
     zcfg, info = robot_session_config(TelemetryConfig(zenoh_config=_robot_config_file(tmp_path, lan, **auth),
@@ -286,8 +285,11 @@ def test_network_config_validation(tmp_path: Path) -> None:
     assert acl["enabled"] and acl["default_permission"] == "deny"
     assert [r["key_exprs"] for r in acl["rules"] if r["id"] == "commands_in"] == [["bat/g1/cmd/*"]]
 
-    with pytest.raises(ConfigError, match=r"listen.endpoints\[0\]"):
-        robot_session_config(TelemetryConfig(zenoh_config=_robot_config_file(tmp_path, "tcp/0.0.0.0:7450")))
+    for wildcard in ("tcp/0.0.0.0:7450", "tcp/0:7450", "tcp/0.0.0.00:7450", "tcp/[::0]:7450", "tcp/[::]:7450"):
+        with pytest.raises(ConfigError, match=r"listen.endpoints\[0\]"):  # every spelling of "all interfaces"
+            robot_session_config(TelemetryConfig(zenoh_config=_robot_config_file(tmp_path, wildcard, **auth)))
+        with pytest.raises(ConfigError, match="loopback endpoint"):
+            TelemetryConfig(endpoint=wildcard)
     (tmp_path / "nolisten.json5").write_text('{mode: "peer"}')
     with pytest.raises(ConfigError, match=re.escape("listen.endpoints")):
         robot_session_config(TelemetryConfig(zenoh_config=tmp_path / "nolisten.json5"))

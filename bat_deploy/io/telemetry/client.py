@@ -20,8 +20,8 @@ import zenoh
 
 from bat_deploy.core.enums import MODES, SLOTS
 from bat_deploy.core.tick_record import STAGES
-from bat_deploy.io.telemetry.codec import decode_ticks, dtype_from_json, fault_name, to_json
-from bat_deploy.io.telemetry.config import LOOPBACK_ENDPOINT, client_session_config
+from bat_deploy.io.telemetry.codec import decode_ticks, dtype_from_json, fault_name, wrap_payload
+from bat_deploy.io.telemetry.config import LOOPBACK_ENDPOINT, client_session_config, read_run_secret, secret_path
 from bat_deploy.io.telemetry.keys import RobotKeys
 
 LATENCY_EDGES_US: tuple[float, ...] = (0, 250, 500, 1000, 2000, 5000, 10000, 20000, float("inf"))
@@ -222,11 +222,19 @@ class TelemetryClient:
         config_file: JSON5 client config for a networked, authenticated link (overrides ``endpoint``).
         model: Model to feed (a new one by default).
         retry_s: Reconnect / re-query period (s).
+        secret_file: The runtime's per-run secret file; None = the one for ``endpoint``
+            (:func:`~bat_deploy.io.telemetry.config.secret_path`) when connecting without a config file.
+            Read again for every command (the runtime writes a new one per run).
+        ticks: Subscribe to the tick stream (False for one-shot tools such as ``bat-deploy send``, which
+            need only events).
     """
 
     def __init__(self, robot: str = "g1", endpoint: str = LOOPBACK_ENDPOINT, config_file: Path | None = None,
-                 model: MonitorModel | None = None, retry_s: float = 0.5) -> None:
+                 model: MonitorModel | None = None, retry_s: float = 0.5, secret_file: Path | None = None,
+                 ticks: bool = True) -> None:
         self.keys = RobotKeys(robot)
+        self.secret_file = secret_file or (secret_path(endpoint, robot) if config_file is None else None)
+        self._ticks = ticks
         self.model = model or MonitorModel()
         self._zcfg_args = (endpoint, config_file)
         client_session_config(*self._zcfg_args)  # validate now (ConfigError); rebuilt per open attempt
@@ -237,6 +245,7 @@ class TelemetryClient:
         self._stop = threading.Event()
         self._handles: list[Any] = []
         self.last_error = ""
+        self.connected = threading.Event()
         self._thread = threading.Thread(target=self._run, name="telemetry-client", daemon=True)
 
     def start(self) -> TelemetryClient:
@@ -261,7 +270,7 @@ class TelemetryClient:
             return
         k = self.keys
         self._handles = [
-            session.declare_subscriber(k.tick, self._on_tick),
+            *([session.declare_subscriber(k.tick, self._on_tick)] if self._ticks else []),
             session.declare_subscriber(k.decision, self._on_event),
             session.declare_subscriber(k.event, self._on_event),
             session.liveliness().declare_subscriber(k.alive, self._on_alive, history=True),
@@ -279,6 +288,7 @@ class TelemetryClient:
         if "dtype" in got:
             self._dtype = dtype_from_json(got["dtype"])
             self._need_info.clear()
+            self.connected.set()
         if "meta" in got:
             self.model.set_meta(json.loads(got["meta"]))
         if "events" in got:
@@ -323,20 +333,24 @@ class TelemetryClient:
     def send_command(self, name: str, value: Any = None) -> bool:
         """Put an operator command (see ``keys.COMMANDS``); False when not connected.
 
-        ``value``: ``[vx, vy, yaw_rate]`` for ``cmd_vel``, a task name for ``task``, else ignored.
+        ``value``: ``[vx, vy, yaw_rate]`` for ``cmd_vel``, a task name for ``task``, else ignored. Every
+        command but ``estop`` carries the run's secret when its file is readable.
         """
         key = self.keys.command(name)
         session = self._session
         if session is None:
             return False
-        session.put(key, to_json(value) if value is not None else b"",
+        secret = read_run_secret(self.secret_file) if self.secret_file is not None and name != "estop" else None
+        session.put(key, wrap_payload(value, secret),
                     congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.REAL_TIME)
         return True
 
     def close(self) -> None:
+        """Stop the background thread (it may be inside a zenoh query for up to 1 s), then undeclare and close
+        the session: nothing of this client calls into zenoh afterwards."""
         self._stop.set()
         if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+            self._thread.join(timeout=5.0)
         if self._session is not None:
             for h in self._handles:
                 h.undeclare()

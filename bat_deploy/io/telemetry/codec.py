@@ -79,3 +79,22 @@ def fault_name(code: int, meta: dict[str, Any]) -> str:
     if isinstance(names, list) and 0 <= code < len(names):
         return str(names[code])
     return f"fault {code}"
+
+
+def wrap_payload(value: object, secret: str | None) -> bytes:
+    """The payload a client puts: the value as JSON, wrapped with the run's secret when there is one."""
+    if secret is None:
+        return to_json(value) if value is not None else b""
+    return to_json({"secret": secret, "value": value})
+
+
+def unwrap_payload(payload: bytes) -> tuple[str | None, bytes]:
+    """``(secret or None, the value's JSON bytes)`` of a command payload (see :func:`wrap_payload`)."""
+    try:
+        doc = json.loads(payload) if payload else None
+    except ValueError:
+        return None, payload
+    if isinstance(doc, dict) and "secret" in doc:
+        secret = doc["secret"] if isinstance(doc["secret"], str) else None
+        return secret, json.dumps(doc.get("value")).encode()
+    return None, payload

@@ -7,7 +7,9 @@ from the LAN. ``bat-monitor`` on the same machine connects as a *client* to that
 Robot <-> laptop: pass a JSON5 zenoh config file (``docs/zenoh/robot_lan.json5`` is a commented
 example) that listens on the address of one explicitly chosen interface. The file is validated here:
 
-* ``listen.endpoints`` must be an explicit list without wildcard addresses (``0.0.0.0``, ``[::]``);
+* ``listen.endpoints`` must be an explicit list of IP addresses (parsed with :mod:`ipaddress`), none of them
+  unspecified (``0.0.0.0``, ``[::]``, and their spellings ``0``, ``[::0]``); a non-loopback address only on
+  an authenticated session;
 * ``scouting.multicast.enabled`` must not be true (it is forced off when unset), gossip likewise;
 * with operator commands enabled on any non-loopback endpoint, the session must authenticate its peers
   (``transport.auth.usrpwd.dictionary_file``, or TLS endpoints with ``transport.link.tls.enable_mtls``);
@@ -16,11 +18,22 @@ example) that listens on the address of one explicitly chosen interface. The fil
 
 Every robot-side session also gets ingress downsampling on each command key (``max_command_rate_hz``), so
 a command flood is dropped inside zenoh, before it can compete with the loop for the GIL.
+
+Per-run secret: on a link that does not authenticate its peers (the loopback default), operator commands
+other than the e-stop must carry the run's secret (:func:`create_run_secret`): a random token the runtime
+writes, readable by its user only (0600), to :func:`secret_path` of its endpoint, where ``bat-deploy send``
+and ``bat-monitor`` read it. Any other local process cannot start or walk the robot; telemetry stays
+readable, and the e-stop needs no secret (it can only stop the robot).
 """
 
 from __future__ import annotations
 
+import contextlib
+import ipaddress
 import json
+import os
+import re
+import secrets
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -104,13 +117,67 @@ class LinkInfo:
     endpoints: tuple[str, ...]
 
 
-def is_loopback_endpoint(endpoint: str) -> bool:
-    """True for ``<proto>/127.x.x.x:port``, ``<proto>/[::1]:port``, ``<proto>/localhost:port``, unix socks."""
+def endpoint_host(endpoint: str) -> str:
+    """The host part of a zenoh endpoint ``<proto>/<host>:<port>[?config][#metadata]`` (IPv6 without its
+    brackets); "" for a unix socket."""
     proto, _, addr = endpoint.partition("/")
-    if proto == "unixsock-stream":
-        return True
-    host = addr.split("#", 1)[0].rsplit(":", 1)[0].strip("[]")
-    return host.startswith("127.") or host in ("::1", "localhost")
+    if proto.startswith("unixsock"):
+        return ""
+    addr = addr.split("#", 1)[0].split("?", 1)[0]
+    host = addr.rsplit(":", 1)[0] if not addr.startswith("[") else addr[1:addr.find("]")]
+    return host.strip("[]")
+
+
+def endpoint_address(endpoint: str) -> ipaddress.IPv4Address | ipaddress.IPv6Address | None:
+    """The endpoint's IP address (``localhost`` reads as 127.0.0.1); None for a unix socket. Raises
+    ValueError for a host that is not a plain IP address (a hostname, ``0``, ``0.0.0.00``)."""
+    proto = endpoint.partition("/")[0]
+    if proto.startswith("unixsock"):
+        return None
+    host = endpoint_host(endpoint)
+    if host == "localhost":
+        return ipaddress.ip_address("127.0.0.1")
+    return ipaddress.ip_address(host)
+
+
+def is_loopback_endpoint(endpoint: str) -> bool:
+    """True for a unix socket or an endpoint on a loopback IP address (``127.0.0.0/8``, ``::1``,
+    ``localhost``); False for anything else, including unparsable or unspecified hosts."""
+    try:
+        addr = endpoint_address(endpoint)
+    except ValueError:
+        return False
+    return addr is None or addr.is_loopback
+
+
+def secret_path(endpoint: str, robot: str = "g1") -> Path:
+    """Where the runtime listening on ``endpoint`` keeps its per-run secret: a file in
+    ``$XDG_RUNTIME_DIR/bat-deploy`` (else ``~/.cache/bat-deploy``), one per robot name and endpoint."""
+    base = os.environ.get("XDG_RUNTIME_DIR") or str(Path.home() / ".cache")
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{robot}-{endpoint}")
+    return Path(base) / "bat-deploy" / f"commands-{name}.secret"
+
+
+def create_run_secret(path: Path) -> str:
+    """A fresh random secret for this run, written to ``path`` with permissions 0600 (its folder 0700),
+    replacing an older one. Returns the secret."""
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    secret = secrets.token_hex(16)
+    with contextlib.suppress(FileNotFoundError):
+        path.unlink()
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secret + "\n")
+    return secret
+
+
+def read_run_secret(path: Path) -> str | None:
+    """The secret in ``path``, or None when there is none (the runtime is not running, or authenticates
+    by other means)."""
+    try:
+        return path.read_text().strip() or None
+    except OSError:
+        return None
 
 
 def _json(cfg: zenoh.Config, key: str) -> Any:
@@ -164,6 +231,25 @@ def _quiet_scouting(cfg: zenoh.Config, src: Path) -> None:
             cfg.insert_json5(key, "false")
 
 
+def _check_listen(ep: str, authenticated: bool, src: Path, field: str) -> None:
+    """A listen endpoint must name one IP address: never an unspecified one (it listens on every
+    interface), and a non-loopback one only on an authenticated session."""
+    try:
+        addr = endpoint_address(ep)
+    except ValueError:
+        raise ConfigError(src, field, f"expected an IP address of one chosen interface (e.g. "
+                          f"tcp/192.168.123.164:7450), got {ep!r}") from None
+    if addr is None:
+        return
+    if addr.is_unspecified:
+        raise ConfigError(src, field, f"expected the address of one chosen interface, got {ep!r}, which "
+                          "listens on every interface")
+    if not addr.is_loopback and not authenticated:
+        raise ConfigError(src, field, f"{ep!r} is not a loopback address: a network listener needs "
+                          "authentication (transport.auth.usrpwd.dictionary_file, or tls/ endpoints with "
+                          "transport.link.tls.enable_mtls)")
+
+
 def robot_session_config(tc: TelemetryConfig) -> tuple[zenoh.Config, LinkInfo]:
     """Build and validate the runtime's zenoh config (see module docstring for the rules)."""
     if tc.zenoh_config is None:
@@ -177,22 +263,19 @@ def robot_session_config(tc: TelemetryConfig) -> tuple[zenoh.Config, LinkInfo]:
     if not isinstance(listen, list):
         raise ConfigError(src, "listen.endpoints", "expected an explicit list of endpoints on one chosen "
                           "interface, e.g. [\"tcp/192.168.123.164:7450\"] (zenoh's default listens on all)")
-    for i, ep in enumerate(listen):
-        host = ep.partition("/")[2].rsplit(":", 1)[0].strip("[]")
-        if host in ("0.0.0.0", "::", ""):
-            raise ConfigError(src, f"listen.endpoints[{i}]", f"expected the address of one chosen interface, "
-                              f"got wildcard {ep!r}")
     connect = _json(cfg, "connect/endpoints")
     connect = connect if isinstance(connect, list) else []
     _quiet_scouting(cfg, src)
-    networked = not all(is_loopback_endpoint(ep) for ep in [*listen, *connect])
+    networked = not all(is_loopback_endpoint(str(ep)) for ep in [*listen, *connect])
     usrpwd = _json(cfg, "transport/auth/usrpwd") or {}
     tls = _json(cfg, "transport/link/tls") or {}
-    mtls = bool(tls.get("enable_mtls")) and all(ep.startswith(("tls/", "quic/")) for ep in listen)
+    mtls = bool(tls.get("enable_mtls")) and all(str(ep).startswith(("tls/", "quic/")) for ep in listen)
     if usrpwd.get("dictionary_file") and not Path(usrpwd["dictionary_file"]).is_file():
         raise ConfigError(src, "transport.auth.usrpwd.dictionary_file",
                           f"file {usrpwd['dictionary_file']!r} not found (expected 'user:password' lines)")
     authenticated = bool(usrpwd.get("dictionary_file")) or mtls
+    for i, ep in enumerate(listen):
+        _check_listen(str(ep), authenticated, src, f"listen.endpoints[{i}]")
     if networked and tc.commands_enabled and not authenticated:
         raise ConfigError(src, "transport.auth.usrpwd.dictionary_file",
                           "operator commands on a network endpoint need authentication: expected a "
