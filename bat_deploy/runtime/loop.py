@@ -328,7 +328,8 @@ class Runtime(Stateful):
         return ""
 
     def _with_task_outcome(self, reason: str) -> str:
-        return f"task complete, then {reason}" if self.task_done_t is not None else reason
+        done = self.task_done_t is not None and not reason.startswith("task complete")
+        return f"task complete, then {reason}" if done else reason
 
     def damp_now(self, why: str) -> None:
         """Write one damping command now (kp 0, kd ``damp_kd``, bounded and finite) and tell the sinks

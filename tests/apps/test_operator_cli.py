@@ -78,8 +78,7 @@ def test_network_velocity_task_selection_and_estop(tmp_path: Path) -> None:
     assert summary["stop_reason"] == "DAMP: operator_estop: from zenoh"
     run = read_run(next((tmp_path / "runs").glob("*/run.mcap")))
     acks = [e for e in run.events if e.get("kind") == "command"]  # who commanded what is in the record
-    assert {"task", "cmd_vel", "estop"} <= {e["name"] for e in acks} and all(
-        e["accepted"] for e in acks if e["name"] != "task")
+    assert {"cmd_vel", "estop"} <= {e["name"] for e in acks} and all(e["accepted"] for e in acks)
     task_events = [e for e in run.events if e.get("kind") == "task"]
     assert [(e["name"], e["accepted"]) for e in task_events] == [("task-b", True), ("task-a", False)]
     assert "outside RUN" in task_events[1]["reason"]

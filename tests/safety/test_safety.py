@@ -125,7 +125,7 @@ def test_tilt_trips_damp():
     assert sm.mode == DAMP and sm.reason.startswith("excessive_tilt")
 
 
-@pytest.mark.parametrize("field", ["q", "dq", "imu_quat_wxyz", "gyro"])
+@pytest.mark.parametrize("field", ["q", "dq", "tau_est", "imu_quat_wxyz", "gyro", "acc"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_any_non_finite_reading_is_caught(field, bad):
     st = RobotState(29)

@@ -272,14 +272,16 @@ def test_cli_robot_g1_on_lo_matches_sim_mujoco(tmp_path) -> None:
                     "  - {kind: walk, duration_s: 2.5, vx: 0.4}\n")
     domain = 100 + os.getpid() % 100  # default port base (the CLI's): keep parallel runs apart by domain
     common = ["--task", str(task), "--runs", str(tmp_path / "runs"), "--quiet", "--no-record"]
-    ground_truth = _robot_against_bat_sim(tmp_path, domain, "start@1,A@4.5", *common)
+    # the robot stands on after its task until the operator's select (DAMP), and a second select exits
+    ground_truth = _robot_against_bat_sim(tmp_path, domain, "start@1,A@4.5,select@10.5,select@11.5", *common)
     mujoco = subprocess.run([sys.executable, "-m", "bat_deploy.apps.cli", "--sim", "mujoco", "--summary",
                              str(tmp_path / "mujoco.json"), *common], cwd=ROOT, capture_output=True, text=True,
                             timeout=90)
     assert mujoco.returncode == 0, mujoco.stderr[-3000:]
     over_dds = json.loads((tmp_path / "robot.json").read_text())
     in_proc = json.loads((tmp_path / "mujoco.json").read_text())
-    assert over_dds["backend"] == f"g1-dds (lo, domain {domain})" and over_dds["stop_reason"] == "task complete"
+    assert over_dds["backend"] == f"g1-dds (lo, domain {domain})"
+    assert over_dds["stop_reason"] == "task complete, then operator exit in DAMP (operator_stop)"
     assert [s["success"] for s in over_dds["segments"]] == [s["success"] for s in in_proc["segments"]]
     assert all(s["success"] for s in over_dds["segments"])
     assert ground_truth["min_base_height_controlled_m"] > 0.6 and ground_truth["final_base_pos_w"][0] > 0.5
@@ -293,7 +295,8 @@ def test_remote_stick_walks_the_robot_over_dds(tmp_path) -> None:
         parse_stick_script("lz=0.5@6+3")
     task = tmp_path / "task.yaml"
     task.write_text("name: stick\nsegments:\n  - {kind: stand, duration_s: 9}\n")
-    ground_truth = _robot_against_bat_sim(tmp_path, 100 + (os.getpid() + 37) % 100, "start@1,A@4.5,ly=1@6+4",
+    ground_truth = _robot_against_bat_sim(tmp_path, 100 + (os.getpid() + 37) % 100,
+                                          "start@1,A@4.5,ly=1@6+4,select@15,select@16",
                                           "--task", str(task), "--runs", str(tmp_path / "runs"), "--quiet")
     assert ground_truth["final_base_pos_w"][0] > 1.0  # ~4 s at up to 0.6 m/s, from a stand-only task
     assert ground_truth["min_base_height_controlled_m"] > 0.6
