@@ -293,8 +293,9 @@ class G1DdsBackend:
             self._watchdog.start()
 
     def send_damping(self) -> None:
-        """Publish one damping command (kp = 0, kd = ``damp_kd``) at the newest finite joint readings, from
-        any thread (the watchdog's, ``close``); every field finite. No-op before ``activate``."""
+        """Publish one damping command (kp = 0, kd = ``damp_kd``) at the newest finite joint readings clamped
+        to the joint ranges, from any thread (the watchdog's, ``close``); every field finite. No-op before
+        ``activate``."""
         writer, latest = self._cmd_writer, self._inbox.latest
         if not self._active or writer is None:
             return
@@ -302,7 +303,10 @@ class G1DdsBackend:
             if latest is not None:
                 self._damp_decoder.load(latest[0])
                 self._damp_decoder.decode_into(self._damp_state)
-            self._damp.set_damping(self.damp_kd, self._damp_state.q)
+            d = self._damp
+            d.set_damping(self.damp_kd, self._damp_state.q)
+            np.minimum(d.q_target, self.table.pos_upper, out=d.q_target)  # inside the joint table, as
+            np.maximum(d.q_target, self.table.pos_lower, out=d.q_target)  # every command
             wire = self._damp_encoder.encode(self._damp, self.mode_pr, self._echo())
             if self._republisher is not None:
                 self._republisher.latest = bytes(wire)
