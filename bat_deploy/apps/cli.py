@@ -183,8 +183,16 @@ def run_main(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``bat-deploy``."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """Entry point of ``bat-deploy``. Run as a program (``argv`` None), it leaves through
+    :func:`bat_deploy.apps.process_exit.exit_now` once everything is closed."""
+    if argv is None:
+        from bat_deploy.apps.process_exit import exit_now
+
+        return exit_now(_main(sys.argv[1:]))
+    return _main(list(argv))
+
+
+def _main(argv: list[str]) -> int:
     try:
         if argv and argv[0] in SUBCOMMANDS:
             return _subcommand(argv[0], argv[1:])

@@ -214,7 +214,16 @@ class MonitorApp:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Console script ``bat-monitor``."""
+    """Console script ``bat-monitor`` (as a program it leaves through
+    :func:`bat_deploy.apps.process_exit.exit_now` once its session is closed)."""
+    if argv is None:
+        from bat_deploy.apps.process_exit import exit_now
+
+        return exit_now(_main(None))
+    return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     p = argparse.ArgumentParser(prog="bat-monitor", description="Live terminal view of a bat-deploy runtime.")
     p.add_argument("--robot", default="g1", help="robot name (keys bat/<robot>/...)")
     p.add_argument("--endpoint", default=LOOPBACK_ENDPOINT, help="runtime zenoh endpoint")

@@ -139,3 +139,45 @@ def test_manual_start_waits_for_the_operator(tmp_path: Path) -> None:
         proc.communicate(timeout=30.0)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["stop_reason"] == "DAMP: operator_estop: from zenoh"
+
+
+def test_replies_carry_the_runtimes_verdict_and_commands_need_the_run_secret(tmp_path: Path) -> None:
+    """``bat-deploy send`` reports what the runtime really did (exit 1 with the reason on a refusal); a local
+    process without the run's secret cannot start the robot; the secret file is the runtime user's only."""
+    import os
+    import stat
+
+    import zenoh
+
+    from bat_deploy.io.telemetry.config import client_session_config, secret_path
+
+    a = _task(tmp_path / "a.yaml", "rehearsal", ["{name: stand, kind: stand, duration_s: 30}"])
+    with _runtime_and_client(tmp_path, "--commands", "--manual-start", "--realtime", "--task", str(a)) as (
+            proc, client, ep):
+        secret = secret_path(ep)
+        assert stat.S_IMODE(os.stat(secret).st_mode) == 0o600
+        for command, why in ((("task", "nosuch"), "refused: unknown task 'nosuch'"),
+                             (("run",), "refused: run acts only in HOLD (now PASSIVE)"),
+                             (("reset",), "refused: reset acts only in DAMP (now PASSIVE)")):
+            sent = _send(ep, *command)
+            assert sent.returncode == 1 and why in sent.stdout, sent.stdout + sent.stderr
+        intruder = zenoh.open(client_session_config(ep))  # any local process, without the secret
+        try:
+            time.sleep(0.3)  # its session is routed
+            intruder.put("bat/g1/cmd/start", b"")
+            time.sleep(0.1)  # replies are rate-limited to 20/s
+            intruder.put("bat/g1/cmd/cmd_vel", b"[20, 0, -30]")
+            assert _wait(lambda: sum(e.get("kind") == "command" and "run secret" in e.get("reason", "")
+                                     for e in client.model.snapshot().events) == 2, 5.0)
+        finally:
+            intruder.close()
+        time.sleep(0.5)
+        assert client.model.snapshot().mode == "PASSIVE"  # nothing moved
+        sent = _send(ep, "start")
+        assert sent.returncode == 0 and "start: accepted (RAMP to the default pose)" in sent.stdout, sent.stdout
+        assert _wait(lambda: client.model.snapshot().mode == "HOLD", 10.0)
+        sent = _send(ep, "cmd_vel", "20", "0", "-30")
+        assert sent.returncode == 0 and "clamped to [0.6, 0, -0.6]" in sent.stdout, sent.stdout
+        assert client.send_command("estop")
+        proc.communicate(timeout=30.0)
+    assert not secret.exists()  # removed with the run

@@ -248,10 +248,16 @@ def _cli_domain(k: int) -> int:
 
 
 def _robot_cli(tmp_path: Path, domain: int, task: str, *extra: str) -> subprocess.Popen:
+    """``bat-deploy --robot g1 --interface lo``; its output goes to ``tmp_path / "robot.log"``."""
+    log = (tmp_path / "robot.log").open("w")
     return subprocess.Popen([sys.executable, "-m", "bat_deploy.apps.cli", "--robot", "g1", "--interface", "lo",
                              "--domain", str(domain), "--task", task, "--runs", str(tmp_path / "runs"), "--quiet",
                              "--summary", str(tmp_path / "robot.json"), *extra], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=log, stderr=subprocess.STDOUT, text=True)
+
+
+def _log(tmp_path: Path) -> str:
+    return (tmp_path / "robot.log").read_text()[-3000:]
 
 
 def _wait(pred, timeout_s: float) -> bool:
@@ -278,14 +284,20 @@ def test_a_signal_in_any_mode_damps_before_exit_and_completes_summary_and_record
     task = tmp_path / "stand.yaml"
     task.write_text("name: stand-on\nsegments:\n  - {kind: stand, duration_s: 60}\n")
     ep = free_loopback_endpoint()
-    remote = "" if mode == "PASSIVE" else "start@1,start@3,start@5,start@7,A@9,A@11,A@13"
+    # start repeated for 12 s (a runtime that connects late is still started; extra presses are refused),
+    # then A (its first press also lets bat-sim's gantry go, so never before the ramp is done)
+    starts = [f"start@{1 + 1.5 * k}" for k in range(8)]
+    runs = [f"A@{15 + 2 * k}" for k in range(3)] if mode in ("RUN", "DAMP") else []
+    remote = "" if mode == "PASSIVE" else ",".join(starts + runs)
     spy = WireSpy(domain, DEFAULT_PORT_BASE)
     sim = _bat_sim(domain, DEFAULT_PORT_BASE, remote, duration_s=90)
     robot = _robot_cli(tmp_path, domain, str(task), "--telemetry", "--zenoh-endpoint", ep)
     client = TelemetryClient(endpoint=ep, retry_s=0.05).start()
     try:
         assert client.wait_connected(60.0), client.last_error
-        assert _wait(lambda: client.model.snapshot().mode == ("RUN" if mode == "DAMP" else mode), 45.0)
+        want = "RUN" if mode == "DAMP" else mode
+        assert _wait(lambda: client.model.snapshot().mode == want, 45.0), (client.model.snapshot().faults,
+                                                                           _log(tmp_path))
         if mode == "DAMP":
             assert client.send_command("estop")
             assert _wait(lambda: client.model.snapshot().mode == "DAMP", 5.0)
@@ -293,7 +305,7 @@ def test_a_signal_in_any_mode_damps_before_exit_and_completes_summary_and_record
         assert robot.poll() is None
         t_sig = time.perf_counter()
         robot.send_signal(sig)
-        out, _ = robot.communicate(timeout=30)
+        robot.wait(timeout=30)
     finally:
         client.close()
         if robot.poll() is None:
@@ -301,7 +313,7 @@ def test_a_signal_in_any_mode_damps_before_exit_and_completes_summary_and_record
         _stop(sim)
         time.sleep(0.1)
         spy.close()
-    assert robot.returncode == 128 + sig, out[-2000:]
+    assert robot.returncode == 128 + sig, _log(tmp_path)
     took = spy.first_damping_after(t_sig)
     report(row, took)
     assert took is not None and took < 0.5, "damping on the wire after the signal, before the process ended"
@@ -320,18 +332,19 @@ def test_robot_demo_keeps_standing_after_the_task_until_select(tmp_path) -> None
     wire until a second select (80 s) exits: a success whose stop reason says so."""
     domain = _cli_domain(7)
     spy = WireSpy(domain, DEFAULT_PORT_BASE)
-    sim = _bat_sim(domain, DEFAULT_PORT_BASE, "start@1,start@3,start@5,A@7.5,A@9,select@75,select@80",
+    sim = _bat_sim(domain, DEFAULT_PORT_BASE, "start@1,start@3,start@5,start@7,A@10,A@12,select@78,select@83",
                    duration_s=120)
     robot = _robot_cli(tmp_path, domain, "demo")
     try:
-        out, _ = robot.communicate(timeout=150)
+        robot.wait(timeout=150)
     finally:
         if robot.poll() is None:
             robot.kill()
         _stop(sim)
         time.sleep(0.1)
         spy.close()
-    assert robot.returncode == 0, out[-3000:]
+    out = _log(tmp_path)
+    assert robot.returncode == 0, out
     summary = json.loads((tmp_path / "robot.json").read_text())
     assert summary["success"] and summary["max_s"] is None
     assert summary["stop_reason"] == "task complete, then operator exit in DAMP (operator_stop)"
