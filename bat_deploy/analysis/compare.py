@@ -71,7 +71,7 @@ def compare_runs(a: str | Path, b: str | Path) -> dict[str, Any]:
     matched = np.isfinite(div)
     err_a, err_b = tracking_error(ta), tracking_error(tb)
     segments = []
-    for seg in sorted(set(ta["segment"].tolist()) | set(tb["segment"].tolist())):
+    for seg in sorted((set(ta["segment"].tolist()) | set(tb["segment"].tolist())) - {-1}):  # -1: after the task
         ma, mb = ta["segment"] == seg, tb["segment"] == seg
         both = ma & matched
         ea, eb = err_a[ma], err_b[mb]

@@ -141,7 +141,7 @@ def _events_panel(s: MonitorSnapshot) -> Panel:
             meta = e.get("meta") or {}
             body = "  ".join(f"{k} {meta[k]}" for k in ("bundle", "task", "backend") if k in meta)
             style = "bold white"
-        elif kind == "command":
+        elif kind in ("command", "request"):  # the intake's reply / the loop's verdict
             ok = e.get("accepted")
             body = f"{e.get('name')} {'accepted' if ok else 'REFUSED: ' + str(e.get('reason', ''))}"
             style = "green" if ok else "yellow"

@@ -1,7 +1,8 @@
 """What ``bat-deploy --robot g1`` adds around the shared session: the G1 DDS backend on the chosen NIC
 and the G1 wireless remote (decoded from lowstate) as an operator source. The keyboard and the zenoh link
 come from ``bat_deploy.operators.stack``, as in simulation. Nothing starts until the operator presses *start*
-(then *A* to run); *select* damps; L1+R1 is the latched e-stop (mapping in ``bat_deploy.backends.dds.remote``).
+(then *A* to run); *select* damps (a second *select* exits), *B* resets; L1+R1 is the latched e-stop
+(mapping in ``bat_deploy.operators.remote``).
 """
 
 from __future__ import annotations
@@ -26,5 +27,5 @@ def robot_backend_and_operators(args: argparse.Namespace, bundle: Bundle) -> tup
     domain = args.domain if args.domain is not None else (1 if args.interface == "lo" else 0)
     backend = G1DdsBackend(args.interface, domain, bundle.robot, release_sport_mode=args.release_sport_mode)
     print(f"bat-deploy: G1 on {args.interface} (DDS domain {domain}). Remote: start = ramp to the default pose, "
-          "A = run, select = damp, L1+R1 = e-stop.", file=sys.stderr)
+          "A = run, select = damp (a second select exits), B = reset, L1+R1 = e-stop.", file=sys.stderr)
     return backend, [RemoteOperator()]

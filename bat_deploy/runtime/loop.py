@@ -246,6 +246,7 @@ class Runtime(Stateful):
             why = ""
             self.task = task
             self.task_runner = TaskRunner(task, self.dt, self.cfg.task_clock)
+            self.task_done_t = None
         self._emit({"t": t, "kind": "task", "name": name, "accepted": not why, "reason": why})
 
     # ------------------------------------------------------------------------------------------------ lifecycle

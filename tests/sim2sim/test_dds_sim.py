@@ -183,7 +183,7 @@ def test_runtime_drives_bat_sim_through_ramp_hold_run(bundle, tmp_path) -> None:
     assert sim["bad_crc_commands"] == 0 and sim["wrong_mode_machine"] == 0 and sim["commands"] > 200
     assert sim["min_base_height_controlled_m"] > 0.6, "the robot fell"
     assert sim["final_base_pos_w"][0] > 0.5, f"walked to x = {sim['final_base_pos_w'][0]:.2f} m"
-    assert set(rows["segment"][rows["mode"] == 3]) == {0, 1}
+    assert set(rows["segment"][rows["mode"] == 3]) == {0, 1, -1}  # -1: the 0.5 s after the task
 
 
 @pytest.mark.parametrize(("fault", "why"), [

@@ -78,7 +78,9 @@ def robot():
 def backend(**kw) -> G1DdsBackend:
     kw.setdefault("connect_timeout_s", 3.0)
     kw.setdefault("builtin_check_s", None)  # the fake robot runs no motion_switcher service
-    return G1DdsBackend("lo", DOMAIN, G1_29DOF, port_base=PORT_BASE, log=lambda msg: None, **kw)
+    # these tests write a command and then look at it for longer than the loop watchdog's 0.1 s: no watchdog
+    return G1DdsBackend("lo", DOMAIN, G1_29DOF, port_base=PORT_BASE, log=lambda msg: None,
+                        **{"stall_s": 0.0, **kw})
 
 
 def read_until(be: G1DdsBackend, state: RobotState, want: bool, timeout_s: float = 1.0) -> float:
@@ -120,7 +122,10 @@ def test_reads_state_and_writes_crc_valid_commands(robot: FakeG1) -> None:
         be.close()
     damp = robot.commands()[-1]
     assert (damp.kp[:N] == 0).all() and (damp.kd[:N] == G1_29DOF.damp_kd).all(), "close() must damp"
-    np.testing.assert_array_equal(damp.q[:N], np.float32(robot.enc.q[:N]))
+    # at the measured position, clamped to the joint table (no command leaves the robot's ranges)
+    measured = np.float32(robot.enc.q[:N])[G1_29DOF.motor_index]
+    expected = np.clip(measured, G1_29DOF.pos_lower, G1_29DOF.pos_upper)
+    np.testing.assert_allclose(damp.q[:N][G1_29DOF.motor_index], expected, atol=1e-6)
 
 
 def test_stale_state_is_reported_within_the_bound(robot: FakeG1) -> None:
