@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bat_deploy.backends.dds.codec import LowCmdDecoder, LowStateDecoder, LowStateEncoder
+from bat_deploy.backends.dds.codec import LowCmdDecoder, LowStateDecoder
 from bat_deploy.backends.dds.config import DEFAULT_PORT_BASE, private_port_base
 from bat_deploy.backends.dds.g1_backend import G1DdsBackend
 from bat_deploy.backends.dds.transport import RawReader, RawWriter, close_participant, open_participant
@@ -40,7 +40,10 @@ TOL = 1e-5
 
 
 class WireSpy:
-    """Every ``rt/lowcmd`` and ``rt/lowstate`` sample on a domain, with its receive time (perf_counter)."""
+    """Every ``rt/lowcmd`` and ``rt/lowstate`` sample on a domain, with its receive time (perf_counter, to
+    the 2 ms polling period). It polls from a thread of its own instead of a DDS listener: in the runtime's
+    process a listener would deadlock the loop's writes (CycloneDDS delivers a local sample inside
+    ``write``, which holds the GIL, and waits for a listener that waits for the GIL)."""
 
     def __init__(self, domain: int, port_base: int) -> None:
         self.participant = open_participant("lo", domain, port_base)
@@ -50,10 +53,16 @@ class WireSpy:
         self._state_dec = LowStateDecoder(J.motor_index)
         self._state = RobotState(J.num_joints)
         self._last_tick = -1
-        self._lock = threading.Lock()
-        self.cmd_reader = RawReader(self.participant, TOPIC_LOWCMD, LowCmd_, depth=64, on_data=self._on_cmd)
-        self.state_reader = RawReader(self.participant, TOPIC_LOWSTATE, LowState_, depth=64,
-                                      on_data=self._on_state)
+        self.cmd_reader = RawReader(self.participant, TOPIC_LOWCMD, LowCmd_, depth=64)
+        self.state_reader = RawReader(self.participant, TOPIC_LOWSTATE, LowState_, depth=64)
+        self._halt = threading.Event()
+        self._thread = threading.Thread(target=self._poll, name="wire-spy", daemon=True)
+        self._thread.start()
+
+    def _poll(self) -> None:
+        while not self._halt.wait(0.002):
+            self._on_cmd()
+            self._on_state()
 
     def _on_cmd(self) -> None:
         for raw in self.cmd_reader.take():
@@ -93,6 +102,9 @@ class WireSpy:
         return sorted({p for *_, p in self.commands if p})
 
     def close(self) -> None:
+        self._halt.set()
+        self._thread.join(timeout=2.0)
+        self._on_cmd()
         close_participant(self.participant)
 
 
@@ -197,9 +209,9 @@ def _second_lowcmd_writer(rt) -> float:
 
 def _second_lowstate_publisher(rt) -> float:
     p = open_participant("lo", rt.backend.domain, PORT_BASE)
-    w = RawWriter(p, TOPIC_LOWSTATE, LowState_)
-    w.write(LowStateEncoder().encode(123, 5))  # a second robot (or a stale simulator) on the network
-    rt._rogue = (p, w)
+    # a second robot (or a stale simulator) on the network; it is not written to from this process: a local
+    # write would be delivered to the backend's listener inside write(), with the GIL held (see WireSpy)
+    rt._rogue = (p, RawWriter(p, TOPIC_LOWSTATE, LowState_))
     return time.perf_counter()
 
 
