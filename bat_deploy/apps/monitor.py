@@ -154,7 +154,7 @@ def _events_panel(s: MonitorSnapshot) -> Panel:
             meta = e.get("meta") or {}
             body = "  ".join(f"{k} {meta[k]}" for k in ("bundle", "task", "backend") if k in meta)
             style = "bold white"
-        elif kind == "command":
+        elif kind in ("command", "request"):  # the intake's reply / the loop's verdict
             ok = e.get("accepted")
             body = f"{e.get('name')} {'accepted' if ok else 'REFUSED: ' + str(e.get('reason', ''))}"
             style = "green" if ok else "yellow"
@@ -227,7 +227,16 @@ class MonitorApp:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Console script ``bat-monitor``."""
+    """Console script ``bat-monitor`` (as a program it leaves through
+    :func:`bat_deploy.apps.process_exit.exit_now` once its session is closed)."""
+    if argv is None:
+        from bat_deploy.apps.process_exit import exit_now
+
+        return exit_now(_main(None))
+    return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     p = argparse.ArgumentParser(prog="bat-monitor", description="Live terminal view of a bat-deploy runtime.")
     p.add_argument("--robot", default="g1", help="robot name (keys bat/<robot>/...)")
     p.add_argument("--endpoint", default=LOOPBACK_ENDPOINT, help="runtime zenoh endpoint")

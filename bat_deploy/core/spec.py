@@ -121,6 +121,8 @@ class ControllerSpec:
         control_dt_s: Control period the policy was trained at (s per tick); None when the spec does not say.
             A bundle whose ``control_dt`` differs is refused at load.
         source: File the spec was read from (for error messages).
+        control_dt_s: Control period the policy was trained at (s), or None when the spec does not say;
+            the runtime refuses to run it at another period (it would see other dynamics).
     """
 
     name: str
@@ -132,6 +134,7 @@ class ControllerSpec:
     phase_period_s: float = 1.0
     control_dt_s: float | None = None
     source: str = "<spec>"
+    control_dt_s: float | None = None
 
     @property
     def obs_input(self) -> InputSpec:

@@ -24,6 +24,7 @@ from bat_deploy.core.tick_record import RunSink
 from bat_deploy.io.trace import TraceSink
 from bat_deploy.operators.request import OperatorSource
 from bat_deploy.runtime.loop import RunConfig, Runtime
+from bat_deploy.runtime.signals import signals_deferred
 from bat_deploy.safety.state_machine import RUN
 from bat_deploy.switching.modes import DecisionMode
 
@@ -42,7 +43,8 @@ class SessionOptions:
         record: Write an MCAP record of every tick.
         progress: Show a progress bar.
         summary_path: Also write the summary JSON here.
-        max_s: Hard limit on the run (s of the backend clock).
+        max_s: Hard limit on the run, counted from RUN (s of the backend clock). None: no limit when the
+            run holds (the robot), else the task's length + 30 s.
         foxglove_port: Serve the run live to Foxglove on this loopback port and write ``foxglove.mcap``
             (None = neither; 0 = any free port).
         foxglove_host: Loopback address the Foxglove server listens on.
@@ -77,13 +79,17 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
     """Run one session and return its summary (also written to ``<run_dir>/summary.json``).
 
     ``tasks`` are the tasks an operator may select by name before RUN (``task`` runs unless another is
-    selected); the summary describes the task that ran."""
-    cfg = replace(config or RunConfig(), max_s=opts.max_s if opts.max_s is not None else task.duration_s + 30.0)
+    selected); the summary describes the task that ran. However the run ends (its end, Ctrl-C, a
+    termination signal, an exception), the robot is damped first and the summary is written and the record
+    closed; then the exception, if any, is re-raised."""
+    cfg = config or RunConfig()
+    max_s = opts.max_s if opts.max_s is not None else None if cfg.hold else task.duration_s + 30.0
+    cfg = replace(cfg, max_s=max_s)
     run_dir = new_run_dir(opts.run_root, opts.label)
     rt: Runtime | None = None
     tally = SegmentTally(bundle.control_dt, lambda: rt.task if rt is not None else task)
     # a bounded ring (the latest TRACE_S for the timeline); the summary's sums see every tick
-    trace = TraceSink(bundle.robot.num_joints, int(min(cfg.max_s, TRACE_S) / bundle.control_dt) + 10,
+    trace = TraceSink(bundle.robot.num_joints, int(min(max_s or TRACE_S, TRACE_S) / bundle.control_dt) + 10,
                       on_block=tally.fold)
     sinks: list[RunSink] = [trace, *extra_sinks]
     recorder = None
@@ -131,21 +137,34 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
     rt = Runtime(backend, bundle, task, mode=mode, operators=operators, sinks=sinks, config=cfg,
                  mjcf_path=mjcf_path, on_tick=progress_hook, tasks=tasks)
     wall0 = time.perf_counter()
-    interrupted = False
+    failure: BaseException | None = None
     try:
         if progress_ctx is not None:
             progress_ctx.start()
         rt.run()
-    except KeyboardInterrupt:
-        interrupted = True
+    except BaseException as exc:  # damped and closed by Runtime.run; summarised below, then re-raised
+        failure = exc
     finally:
         if progress_ctx is not None:
             progress_ctx.stop()
+    if failure is not None and rt.tick == 0:
+        raise failure  # refused before the first tick (no robot, another controller): not a run to summarise
+    with signals_deferred():
+        summary = _summarise(rt, bundle, opts, run_dir, wall0, trace, tally, recorder)
+    if failure is not None:
+        raise failure
+    return summary
+
+
+def _summarise(rt: Runtime, bundle: Bundle, opts: SessionOptions, run_dir: Path, wall0: float,
+               trace: TraceSink, tally: SegmentTally, recorder: Any) -> dict[str, Any]:
+    """Build and write the summary (and the timeline plot) of a finished run."""
     wall = time.perf_counter() - wall0
     trace.flush()
     task = rt.task  # an operator may have selected another one
     sim_s = (tally.t_last - tally.t_first) if tally.t_first is not None and tally.t_last is not None else 0.0
-    facts = RunFacts(task=task, stop_reason=rt.stop_reason or ("interrupted" if interrupted else ""),
+    backend = rt.backend
+    facts = RunFacts(task=task, stop_reason=rt.stop_reason or "interrupted",
                      falls=rt.falls, switches=rt.switches, wall_s=wall, sim_s=sim_s, backend=backend.name,
                      frames_done=_frames_done(rt, task), completed=_completed(rt, task),
                      damp_transitions=[(t, why) for t, _a, b, why in rt.sm.transitions if b == "DAMP"],
@@ -158,6 +177,7 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
         summary["failures"].append(f"record: incomplete: {record['error']}")
         summary["success"] = False
     summary["bundle"] = bundle.name
+    summary["max_s"] = rt.cfg.max_s
     summary["switch_mode"] = rt.switcher.mode.name
     if rt.learned is not None:  # the learned switcher's decisions: how often the fusion trusted pi_sw
         summary["switcher"] = {**rt.learned.counters(), "delta": rt.learned.delta}
@@ -165,8 +185,6 @@ def run_session(backend: RobotBackend, bundle: Bundle, task: Task, operators: Se
     if opts.summary_path is not None:
         write_summary(summary, Path(opts.summary_path))
     plot_timeline(trace.data, task, run_dir / "timeline.png", run_t0=tally.run_t0, truncated=trace.truncated)
-    if interrupted:
-        raise KeyboardInterrupt
     return summary
 
 
