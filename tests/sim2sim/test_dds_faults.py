@@ -366,7 +366,10 @@ def test_robot_demo_keeps_standing_after_the_task_until_select(tmp_path) -> None
     after_task = run & (ticks["segment"] == -1)
     t_after = ticks["t"][after_task]
     assert t_after[-1] - t_after[0] > 10.0  # stood on for >10 s after the task, until the select
-    assert (ticks["active"][after_task] == 0).all() and np.abs(ticks["cmd_vel"][after_task]).max() == 0.0
+    # the learned switcher may still have pi_C driving when the task ends: it hands back through the gate
+    # within a second, and the stable controller stands on with a zero command
+    settled = after_task & (ticks["t"] >= t_after[0] + 1.0)
+    assert (ticks["active"][settled] == 0).all() and np.abs(ticks["cmd_vel"][after_task]).max() == 0.0
     t_damp = ticks["t"][damp]
     assert 4.0 < t_damp[-1] - t_damp[0] < 6.5  # held until the second select
     t_first_damp = spy.first_damping_after(0.0)

@@ -373,13 +373,14 @@ def test_robot_drives_a_held_torque_simulator_with_the_pairing_options(tmp_path)
     task.write_text("name: unitree\nsegments:\n  - {kind: stand, duration_s: 1.5}\n"
                     "  - {kind: walk, duration_s: 2.5, vx: 0.4}\n")
     domain = 100 + (os.getpid() + 53) % 100
-    truth = _robot_against_bat_sim(tmp_path, domain, "start@1,A@4.5", "--task", str(task), "--runs",
+    truth = _robot_against_bat_sim(tmp_path, domain, "start@1,A@4.5,select@10.5,select@11.5", "--task", str(task),
+                                   "--runs",
                                    str(tmp_path / "runs"), "--quiet", "--no-record", "--lowstate-crc", "off",
                                    "--lowcmd-hz", "500", sim_args=("--wire", "unitree-python"))
     err = (tmp_path / "robot.stderr").read_text()
     assert "WARNING: --lowstate-crc off" in err and "WARNING: --lowcmd-hz 500" in err
     summary = json.loads((tmp_path / "robot.json").read_text())
-    assert summary["stop_reason"] == "task complete" and all(s["success"] for s in summary["segments"])
+    assert summary["stop_reason"].startswith("task complete") and all(s["success"] for s in summary["segments"])
     assert truth["bad_crc_commands"] == 0 and truth["commands"] > 150 * 8.5  # ~8.5 s of 500 Hz (50 Hz: ~425)
     assert truth["min_base_height_controlled_m"] > 0.6 and truth["final_base_pos_w"][0] > 0.5
 

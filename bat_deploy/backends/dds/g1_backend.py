@@ -281,9 +281,10 @@ class G1DdsBackend:
         publishers = self._state_reader.matched_writers()
         if publishers > 1:
             watch.close()
-            raise FaultError(f"{publishers} publishers of rt/lowstate on interface {self.interface!r}, domain "
-                             f"{self.domain}: another robot or a stale simulator shares this network; refusing to "
-                             f"start (the policies would be fed alternating robots).{self._shared_host_hint()}")
+            raise FaultError(f"{publishers} processes publish rt/lowstate on interface {self.interface!r}, domain "
+                             f"{self.domain} (another robot, two simulators, or a simulator beside the robot); "
+                             f"refusing to start: the policies would be fed alternating robots."
+                             f"{self._shared_host_hint()}")
         self._watch = watch  # kept for the whole run: a second lowcmd writer mid-run is a fault
         raw = inbox.latest[0]  # type: ignore[index]
         self._decoder.load(raw)
@@ -376,7 +377,8 @@ class G1DdsBackend:
         now = self.clock.now()
         age = now - t_rx
         frozen = now - inbox.tick_advanced_s
-        if age <= self.max_age_s < frozen:
+        # a tick that never left 0 is a simulator that leaves it unset (bat-deploy check says so): no tick checks
+        if inbox.last_tick != 0 and age <= self.max_age_s < frozen:
             self._latch("robot_tick_frozen", f"lowstate keeps arriving but the robot's tick has stayed at "
                         f"{inbox.last_tick} for {frozen * 1e3:.0f} ms (bound {self.max_age_s * 1e3:.0f} ms)")
             self.fault = self._latched_fault
