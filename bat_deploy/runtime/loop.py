@@ -65,7 +65,10 @@ from bat_deploy.switching.modes import DecisionMode, LearnedMode, default_mode_n
 from bat_deploy.switching.switcher import Switcher, SwitcherConfig
 from robot_configs import MJCF_PATH
 
-_S = {name: i for i, name in enumerate(STAGES)}
+_READ, _TASK, _OBS_D, _INFER_D, _OBS_C, _INFER_C, _SWITCH, _SAFETY, _WRITE, _TOTAL = (
+    STAGES.index(n) for n in ("read", "task", "obs_d", "infer_d", "obs_c", "infer_c", "switch", "safety", "write",
+                              "total"))
+"""Indices of the per-stage timings in ``TickRecord['stage_us']``."""
 STABLE, AGILE = Slot.STABLE, Slot.AGILE
 
 DWELL_NORM_S = 5.0
@@ -536,10 +539,16 @@ class Runtime(Stateful):
         t8 = perf()
         be.write(self.command)
         t9 = perf()
-        for name, ns in (("read", t1 - t0), ("task", t2 - t1), ("obs_d", obs_d), ("infer_d", infer_d),
-                         ("obs_c", obs_c), ("infer_c", infer_c), ("switch", t7 - t6), ("safety", t8 - t7),
-                         ("write", t9 - t8), ("total", t9 - t0)):
-            stage[_S[name]] = ns * 1e-3
+        stage[_READ] = (t1 - t0) * 1e-3  # ns -> us, one store per stage (no per-tick tuple)
+        stage[_TASK] = (t2 - t1) * 1e-3
+        stage[_OBS_D] = obs_d * 1e-3
+        stage[_INFER_D] = infer_d * 1e-3
+        stage[_OBS_C] = obs_c * 1e-3
+        stage[_INFER_C] = infer_c * 1e-3
+        stage[_SWITCH] = (t7 - t6) * 1e-3
+        stage[_SAFETY] = (t8 - t7) * 1e-3
+        stage[_WRITE] = (t9 - t8) * 1e-3
+        stage[_TOTAL] = (t9 - t0) * 1e-3
 
         self._fill_record(t)
         for s in self.sinks:
